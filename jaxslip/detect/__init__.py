@@ -1,0 +1,1 @@
+"""Slip detectors: signals, thesis detector (hard and soft), baseline, metrics, runtime."""

@@ -1,0 +1,1 @@
+"""Tuning the thesis detector against ground-truth labels; sweeps; reports."""
