@@ -7,7 +7,7 @@ then adds what the URDF lacks: a free joint, the ground plane, feet spheres
 (the only colliding geoms), foot and IMU sites, 12 torque motors, sensors and
 simulator options. Run it once after changing the URDF:
 
-    python tools/urdf_to_mjcf.py ../shared/reference/hyq_no_sensors.urdf
+    python tools/urdf_to_mjcf.py tools/hyq_no_sensors.urdf
 """
 
 import argparse
