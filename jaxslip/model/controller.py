@@ -1,0 +1,231 @@
+"""Walking controller: IK + joint PD + a trunk-wrench feed-forward.
+
+In the spirit of HyQ's reactive controller framework (RCF): the planner's
+desired feet in B are turned into joint targets by inverse kinematics and
+tracked by joint PD; a feed-forward holds the trunk. A desired trunk wrench
+(PD on trunk height, attitude and velocity, plus the robot's weight) is
+distributed over the planned stance feet by weighted least squares, clipped to
+the friction cone of an assumed friction coefficient, and applied as
+tau = -J^T F. The legs' own gravity and Coriolis torques (``qfrc_bias``) are
+compensated. The controller sees the simulator's true state (a real robot has
+a state estimator); the slip detector sees only the noisy sensors.
+
+Pure functions of one robot; vmap for many.
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxslip.model import gait, hyq, kinematics
+
+
+class RobotState(NamedTuple):
+    """True robot state used by the controller (one robot).
+
+    Attributes:
+      base_pos_w: (3,) trunk origin in W [m].
+      base_quat_w: (4,) trunk orientation, quaternion (w, x, y, z), B -> W.
+      base_vel_w: (3,) trunk origin velocity in W [m/s].
+      base_angvel_b: (3,) trunk angular velocity in B [rad/s].
+      q: (12,) joint angles [rad].
+      qd: (12,) joint velocities [rad/s].
+      bias_legs: (12,) joint-space gravity + Coriolis torques (qfrc_bias) [Nm].
+    """
+
+    base_pos_w: jax.Array
+    base_quat_w: jax.Array
+    base_vel_w: jax.Array
+    base_angvel_b: jax.Array
+    q: jax.Array
+    qd: jax.Array
+    bias_legs: jax.Array
+
+
+class ControllerParams(NamedTuple):
+    """Controller gains (arrays; may be randomised per rollout)."""
+
+    kp_joint: jax.Array  # joint PD stiffness [Nm/rad]
+    kd_joint: jax.Array  # joint PD damping [Nm s/rad]
+    kp_height: jax.Array  # trunk height [N/m]
+    kd_height: jax.Array  # trunk vertical velocity [N s/m]
+    kd_vel_xy: jax.Array  # trunk horizontal velocity [N s/m]
+    kp_attitude: jax.Array  # roll/pitch [Nm/rad]
+    kd_angvel: jax.Array  # angular velocity [Nm s/rad]
+    mu_assumed: jax.Array  # friction coefficient the force distribution assumes
+    mass_kg: jax.Array  # total robot mass [kg]
+    com_b: jax.Array  # (3,) robot CoM in B at the nominal pose [m]
+
+
+class ControllerState(NamedTuple):
+    """Carried between control steps: the last IK solution (warm start)."""
+
+    q_des: jax.Array  # (12,) [rad]
+
+
+class Command(NamedTuple):
+    """Controller output for one step."""
+
+    tau: jax.Array  # (12,) joint torques, clipped to +-150 Nm [Nm]
+    q_des: jax.Array  # (12,) joint targets [rad]
+    qd_des: jax.Array  # (12,) joint velocity targets [rad/s]
+
+
+IK_ITERATIONS = 2
+
+
+def default_params() -> ControllerParams:
+    """Gains that walk HyQ in crawl and trot (joint PD Kp 300 / Kd 8)."""
+    model = hyq.hyq_model()
+    mass = float(model.body_mass.sum())
+    com = gait._nominal_com_b()
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    return ControllerParams(
+        kp_joint=f32(300.0),
+        kd_joint=f32(8.0),
+        kp_height=f32(4000.0),
+        kd_height=f32(400.0),
+        kd_vel_xy=f32(300.0),
+        kp_attitude=f32(1500.0),
+        kd_angvel=f32(150.0),
+        mu_assumed=f32(0.5),
+        mass_kg=f32(mass),
+        com_b=f32([com[0], com[1], -0.046]),
+    )
+
+
+def init_state(q: jax.Array) -> ControllerState:
+    """Controller state for a robot starting at joint angles q (12,)."""
+    return ControllerState(q_des=jnp.asarray(q, jnp.float32))
+
+
+def quat_to_mat(quat: jax.Array) -> jax.Array:
+    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = quat / jnp.linalg.norm(quat)
+    return jnp.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _skew(v: jax.Array) -> jax.Array:
+    return jnp.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def inverse_kinematics(
+    foot_pos_b: jax.Array, q_init: jax.Array, iterations: int = IK_ITERATIONS
+) -> jax.Array:
+    """Joint angles (12,) that put the feet at ``foot_pos_b`` (4, 3) in B.
+
+    Damped Newton iterations on the exact leg kinematics, warm-started from
+    ``q_init`` (the previous solution), clipped to the joint limits.
+    """
+    lo, hi = (jnp.asarray(v, jnp.float32) for v in hyq.joint_limits())
+
+    def newton(q, _):
+        err = foot_pos_b - kinematics.foot_positions(q)
+        jac = kinematics.leg_jacobians(q)
+        dq = jnp.linalg.solve(
+            jac.transpose(0, 2, 1) @ jac + 1e-6 * jnp.eye(3),
+            jnp.einsum("lji,lj->li", jac, err)[..., None],
+        )[..., 0]
+        return jnp.clip(q + dq.reshape(12), lo, hi), None
+
+    q, _ = jax.lax.scan(newton, q_init, None, length=iterations)
+    return q
+
+
+def distribute_wrench(
+    wrench_w: jax.Array, lever_w: jax.Array, load: jax.Array, mu: jax.Array
+) -> jax.Array:
+    """Stance forces (4, 3) in W realising a trunk wrench, by weighted least squares.
+
+    Minimises sum_i |f_i|^2 / load_i subject to sum f_i = F and
+    sum r_i x f_i = M (regularised), then clips each force into the friction
+    cone |f_t| <= mu f_z, f_z >= 0.
+
+    Args:
+      wrench_w: (6,) desired force and moment about the CoM, in W [N, Nm].
+      lever_w: (4, 3) foot positions relative to the CoM, in W [m].
+      load: (4,) stance weights in [0, 1] (0: swing, no force).
+      mu: () friction coefficient assumed.
+    """
+    a = jnp.concatenate(
+        [jnp.tile(jnp.eye(3), (1, 4)), jnp.concatenate([_skew(r) for r in lever_w], 1)], 0
+    )  # (6, 12)
+    w = jnp.repeat(load, 3)
+    awat = (a * w[None, :]) @ a.T + 1e-3 * jnp.eye(6)
+    f = (w[:, None] * a.T) @ jnp.linalg.solve(awat, wrench_w)
+    f = f.reshape(4, 3)
+    fz = jnp.maximum(f[:, 2], 0.0)
+    ft = f[:, :2]
+    ft_norm = jnp.linalg.norm(ft, axis=-1)
+    scale = jnp.minimum(1.0, mu * fz / jnp.maximum(ft_norm, 1e-9))
+    return jnp.concatenate([ft * scale[:, None], fz[:, None]], -1)
+
+
+def control(
+    params: ControllerParams,
+    state: ControllerState,
+    robot: RobotState,
+    ref: gait.GaitRef,
+    base_height_des_m: jax.Array,
+) -> tuple[ControllerState, Command]:
+    """One control step: torques for the planner's reference.
+
+    Args:
+      params: controller gains.
+      state: carried controller state.
+      robot: true robot state.
+      ref: planner output at this instant.
+      base_height_des_m: desired trunk height above the ground [m].
+
+    Returns:
+      (new controller state, command).
+    """
+    q_des = inverse_kinematics(ref.foot_pos_des_b, state.q_des)
+    jac_des = kinematics.leg_jacobians(q_des)
+    qd_des = jnp.linalg.solve(jac_des, ref.foot_vel_des_b[..., None])[..., 0].reshape(12)
+    tau_pd = params.kp_joint * (q_des - robot.q) + params.kd_joint * (qd_des - robot.qd)
+
+    # trunk wrench in W
+    rot = quat_to_mat(robot.base_quat_w)
+    yaw = jnp.arctan2(rot[1, 0], rot[0, 0])
+    cy, sy = jnp.cos(yaw), jnp.sin(yaw)
+    rot_yaw = jnp.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    vel_des_w = rot_yaw @ jnp.concatenate([ref.base_vel_des_b, jnp.zeros(1)])
+    omega_w = rot @ robot.base_angvel_b
+    att_err = 0.5 * jnp.array(
+        [
+            (rot_yaw.T @ rot)[2, 1] - (rot_yaw.T @ rot)[1, 2],
+            (rot_yaw.T @ rot)[0, 2] - (rot_yaw.T @ rot)[2, 0],
+            0.0,
+        ]
+    )
+    att_err_w = rot_yaw @ att_err
+    gravity = 9.81
+    force = jnp.array(
+        [
+            params.kd_vel_xy * (vel_des_w[0] - robot.base_vel_w[0]),
+            params.kd_vel_xy * (vel_des_w[1] - robot.base_vel_w[1]),
+            params.mass_kg * gravity
+            + params.kp_height * (base_height_des_m - robot.base_pos_w[2])
+            - params.kd_height * robot.base_vel_w[2],
+        ]
+    )
+    omega_des_w = jnp.array([0.0, 0.0, ref.yaw_rate_des])
+    moment = -params.kp_attitude * att_err_w - params.kd_angvel * (omega_w - omega_des_w)
+    feet_b = kinematics.foot_positions(robot.q)
+    lever_w = (feet_b - params.com_b[None, :]) @ rot.T
+    f_w = distribute_wrench(jnp.concatenate([force, moment]), lever_w, ref.load, params.mu_assumed)
+    f_b = f_w @ rot  # rows: R^T f_i
+    jac = kinematics.leg_jacobians(robot.q)
+    tau_ff = -jnp.einsum("lji,lj->li", jac, f_b).reshape(12)
+
+    tau = tau_pd + robot.bias_legs + tau_ff
+    tau = jnp.clip(tau, -hyq.TORQUE_LIMIT_NM, hyq.TORQUE_LIMIT_NM)
+    return ControllerState(q_des=q_des), Command(tau=tau, q_des=q_des, qd_des=qd_des)
