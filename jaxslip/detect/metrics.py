@@ -1,0 +1,218 @@
+"""Detection metrics (SPEC §9) and slip-event extraction (SPEC §8), jit-able.
+
+Definitions, per leg and pooled over legs (and over any leading rollout axes):
+
+* sample level, over stance samples only: precision TP/(TP+FP), recall
+  TP/(TP+FN), F1 (NaN where a denominator is 0), against the per-step labels;
+* events: maximal runs of the label after gap merging and minimum-duration
+  filtering (``slip_events``);
+* event recall: fraction of events inside which the flag *rises* (a 0 → 1
+  edge at a sample of the event; a flag already high when the event starts
+  counts as a rise at the event's first sample only if it rose there);
+* detection latency: event start → first rise inside it [s], median and 95th
+  percentile over detected events;
+* flagged fraction: flagged samples / samples of each event, averaged over events;
+* false alarms per stance-minute: flag rises at stance samples outside any
+  event, per minute of stance outside events.
+
+Time is uniformly sampled with interval ``dt`` here (simulated rollouts).
+"""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+MERGE_GAP_S = 0.005  # default: gaps shorter than 5 ms inside an event are merged
+MIN_DURATION_S = 0.010  # default: events shorter than 10 ms are dropped
+_STEP_TOL = 1e-6  # tolerance, in steps, when converting durations to step counts
+
+
+def _shift_right(x: jax.Array, fill) -> jax.Array:
+    return jnp.concatenate([jnp.full((1,), fill, x.dtype), x[:-1]])
+
+
+def _shift_left(x: jax.Array, fill) -> jax.Array:
+    return jnp.concatenate([x[1:], jnp.full((1,), fill, x.dtype)])
+
+
+def _runs(mask: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Per sample of a (T,) bool mask: run start index, run end index, is-start."""
+    idx = jnp.arange(mask.shape[0])
+    n = mask.shape[0]
+    is_start = mask & ~_shift_right(mask, False)
+    is_end = mask & ~_shift_left(mask, False)
+    start = lax.cummax(jnp.where(is_start, idx, -1))
+    end = lax.cummin(jnp.where(is_end, idx, n), reverse=True)
+    return start, end, is_start
+
+
+def slip_events(
+    labels: jax.Array,
+    dt: float,
+    merge_gap_s: float = MERGE_GAP_S,
+    min_duration_s: float = MIN_DURATION_S,
+) -> jax.Array:
+    """Slip events of one leg's per-step labels (SPEC §8), as a cleaned mask.
+
+    First every gap (run of False between two True samples) lasting less than
+    ``merge_gap_s`` (n_gap dt < merge_gap_s) is filled, then every run lasting
+    less than ``min_duration_s`` (n_run dt < min_duration_s) is dropped. The
+    events are the maximal True runs of the result.
+
+    Args:
+      labels: (T,) bool per-step slip labels.
+      dt: sample interval [s].
+      merge_gap_s: gaps shorter than this are merged [s].
+      min_duration_s: events shorter than this are dropped [s].
+
+    Returns:
+      (T,) bool event mask.
+    """
+    labels = jnp.asarray(labels, bool)
+    n = labels.shape[0]
+    idx = jnp.arange(n)
+    prev_true = lax.cummax(jnp.where(labels, idx, -1))
+    next_true = lax.cummin(jnp.where(labels, idx, n), reverse=True)
+    gap = next_true - prev_true - 1
+    fill = ~labels & (prev_true >= 0) & (next_true < n) & (gap < merge_gap_s / dt - _STEP_TOL)
+    merged = labels | fill
+    start, end, _ = _runs(merged)
+    return merged & (end - start + 1 >= min_duration_s / dt - _STEP_TOL)
+
+
+class _StreamCounts(NamedTuple):
+    tp: jax.Array
+    fp: jax.Array
+    fn: jax.Array
+    n_events: jax.Array
+    n_detected: jax.Array
+    latency_s: jax.Array  # (T,) at detected event starts, NaN elsewhere
+    flagged_fraction: jax.Array  # (T,) at event starts, NaN elsewhere
+    false_alarms: jax.Array
+    stance_outside_s: jax.Array
+
+
+def _stream_counts(pred, label, stance, dt, merge_gap_s, min_duration_s) -> _StreamCounts:
+    """Counts and per-event values of one leg's (T,) stream."""
+    pred, label, stance = (jnp.asarray(x, bool) for x in (pred, label, stance))
+    n = pred.shape[0]
+    idx = jnp.arange(n)
+    events = slip_events(label, dt, merge_gap_s, min_duration_s)
+    _, end, is_start = _runs(events)
+    rise = pred & ~_shift_right(pred, False)
+    first_rise = lax.cummin(jnp.where(rise & events, idx, n), reverse=True)
+    detected = is_start & (first_rise <= end)
+    latency = jnp.where(detected, (first_rise - idx) * dt, jnp.nan)
+    flagged_cum = jnp.cumsum(pred & events)
+    end_c = jnp.clip(end, 0, n - 1)
+    flagged = flagged_cum[end_c] - jnp.where(idx > 0, flagged_cum[jnp.maximum(idx - 1, 0)], 0)
+    fraction = jnp.where(is_start, flagged / (end_c - idx + 1), jnp.nan)
+    outside = stance & ~events
+    return _StreamCounts(
+        tp=jnp.sum(stance & pred & label),
+        fp=jnp.sum(stance & pred & ~label),
+        fn=jnp.sum(stance & ~pred & label),
+        n_events=jnp.sum(is_start),
+        n_detected=jnp.sum(detected),
+        latency_s=latency,
+        flagged_fraction=fraction,
+        false_alarms=jnp.sum(rise & outside),
+        stance_outside_s=jnp.sum(outside) * dt,
+    )
+
+
+class Metrics(NamedTuple):
+    """Detection metrics (SPEC §9); each field is (4,) per leg or () pooled.
+
+    Attributes:
+      precision, recall, f1: sample level over stance samples (NaN if undefined).
+      event_recall: detected events / events (NaN if no event).
+      n_events: number of events.
+      latency_median_s, latency_p95_s: event start → first rise [s] (NaN if none detected).
+      flagged_fraction: mean over events of the flagged fraction of the event.
+      false_alarms_per_stance_min: rises outside events per stance-minute outside events.
+      tp, fp, fn: stance sample counts.
+    """
+
+    precision: jax.Array
+    recall: jax.Array
+    f1: jax.Array
+    event_recall: jax.Array
+    n_events: jax.Array
+    latency_median_s: jax.Array
+    latency_p95_s: jax.Array
+    flagged_fraction: jax.Array
+    false_alarms_per_stance_min: jax.Array
+    tp: jax.Array
+    fp: jax.Array
+    fn: jax.Array
+
+
+def _ratio(num, den):
+    num, den = jnp.asarray(num, jnp.result_type(float)), jnp.asarray(den, jnp.result_type(float))
+    return jnp.where(den > 0, num / jnp.where(den > 0, den, 1.0), jnp.nan)
+
+
+def _summarise(c: _StreamCounts, axes: tuple[int, ...]) -> Metrics:
+    """Sums counts over the leading ``axes``; pools per-event values over them and time."""
+    tp, fp, fn = (jnp.sum(x, axis=axes) for x in (c.tp, c.fp, c.fn))
+    precision, recall = _ratio(tp, tp + fp), _ratio(tp, tp + fn)
+    f1 = _ratio(2 * tp, 2 * tp + fp + fn)
+    n_events = jnp.sum(c.n_events, axis=axes)
+    keep = c.tp.shape[: c.tp.ndim - len(axes)]  # ``axes`` are the leading ones
+    lat = c.latency_s.reshape(keep + (-1,))
+    frac = c.flagged_fraction.reshape(keep + (-1,))
+    return Metrics(
+        precision=precision,
+        recall=recall,
+        f1=f1,
+        event_recall=_ratio(jnp.sum(c.n_detected, axis=axes), n_events),
+        n_events=n_events,
+        latency_median_s=jnp.nanmedian(lat, axis=-1),
+        latency_p95_s=jnp.nanpercentile(lat, 95.0, axis=-1),
+        flagged_fraction=jnp.nanmean(frac, axis=-1),
+        false_alarms_per_stance_min=_ratio(
+            jnp.sum(c.false_alarms, axis=axes), jnp.sum(c.stance_outside_s, axis=axes) / 60.0
+        ),
+        tp=tp,
+        fp=fp,
+        fn=fn,
+    )
+
+
+def detection_metrics(
+    pred: jax.Array,
+    label: jax.Array,
+    stance: jax.Array,
+    dt: float,
+    merge_gap_s: float = MERGE_GAP_S,
+    min_duration_s: float = MIN_DURATION_S,
+) -> tuple[Metrics, Metrics]:
+    """SPEC §9 metrics of slip flags against ground-truth labels, per leg and pooled.
+
+    Args:
+      pred: (..., T, 4) bool detector flags (leading axes: rollouts).
+      label: (..., T, 4) bool per-step ground-truth slip labels.
+      stance: (..., T, 4) bool stance mask (e.g. the true contact) over which
+        the sample-level metrics and false alarms are counted.
+      dt: sample interval [s].
+      merge_gap_s: gaps in the labels shorter than this are merged [s] (``slip_events``).
+      min_duration_s: events shorter than this are dropped [s] (``slip_events``).
+
+    Returns:
+      (per_leg, pooled): ``Metrics`` with (4,) fields pooled over rollouts, and
+      with () fields pooled over rollouts and legs.
+    """
+    pred, label, stance = (jnp.asarray(x, bool) for x in (pred, label, stance))
+    flat = [x.reshape((-1,) + x.shape[-2:]) for x in (pred, label, stance)]  # (N, T, 4)
+
+    def stream(p, lab, s):
+        return _stream_counts(p, lab, s, dt, merge_gap_s, min_duration_s)
+
+    # Leg-major results: counts (4, N), per-sample values (4, N, T).
+    per_stream = jax.vmap(jax.vmap(stream), in_axes=(2, 2, 2))(*flat)
+    per_leg = _summarise(per_stream, axes=(1,))
+    pooled = _summarise(per_stream, axes=(0, 1))
+    return per_leg, pooled
