@@ -90,6 +90,10 @@ def integrate_base_velocity(
     Returns:
       (T, 3) estimated base velocity ẋ_b^w [m/s].
     """
+    accel_b = jnp.asarray(accel_b)
+    if not jnp.issubdtype(accel_b.dtype, jnp.floating):
+        accel_b = accel_b.astype(float)
+    rot_wb, t = jnp.asarray(rot_wb, accel_b.dtype), jnp.asarray(t)
     accel_w = jnp.einsum("tij,tj->ti", rot_wb, accel_b) + jnp.asarray(GRAVITY_W, accel_b.dtype)
     dt = t[1:] - t[:-1]
     leak = jnp.exp(-dt / tau_s).astype(accel_b.dtype)

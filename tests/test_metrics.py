@@ -1,0 +1,93 @@
+import jax
+import numpy as np
+import pytest
+
+from jaxslip.detect import metrics
+
+DT = 0.001
+
+
+def _mask(n, *runs):
+    m = np.zeros(n, bool)
+    for a, b in runs:
+        m[a:b] = True
+    return m
+
+
+def test_slip_events_merges_short_gaps_and_drops_short_runs():
+    labels = _mask(40, (2, 10), (12, 20), (25, 27), (30, 35))
+    # gap 10..11 (2 ms) < 3 ms merged; gap 20..24 (5 ms) kept; run 25..26 (2 ms) < 4 ms dropped
+    got = metrics.slip_events(labels, DT, merge_gap_s=0.003, min_duration_s=0.004)
+    np.testing.assert_array_equal(got, _mask(40, (2, 20), (30, 35)))
+
+
+def test_slip_events_boundaries_are_exclusive():
+    labels = _mask(20, (0, 3), (6, 9))  # gap of exactly 3 ms
+    np.testing.assert_array_equal(metrics.slip_events(labels, DT, 0.003, 0.0), labels)
+    np.testing.assert_array_equal(metrics.slip_events(labels, DT, 0.0031, 0.0), _mask(20, (0, 9)))
+    np.testing.assert_array_equal(metrics.slip_events(labels, DT, 0.0, 0.003), labels)
+    assert not metrics.slip_events(labels, DT, 0.0, 0.0031).any()
+
+
+@pytest.fixture(scope="module")
+def metrics_jit():
+    return jax.jit(metrics.detection_metrics, static_argnums=(3, 4, 5))
+
+
+def test_metrics_hand_computed(metrics_jit):
+    n = 100
+    stance = np.ones((n, 4), bool)
+    stance[80:, :] = False
+    label = np.zeros((n, 4), bool)
+    pred = np.zeros((n, 4), bool)
+    label[10:30, 0] = True  # one event on LF: 20 samples
+    pred[13:35, 0] = True  # rises 3 ms late, flags 17 of its 20 samples, 5 extra
+    pred[50:52, 0] = True  # a false alarm in stance
+    label[40:60, 1] = True  # RF event never detected
+    pred[85:90, 2] = True  # flag in swing: ignored
+    per_leg, pooled = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    np.testing.assert_array_equal(per_leg.tp, [17, 0, 0, 0])
+    np.testing.assert_array_equal(per_leg.fp, [7, 0, 0, 0])
+    np.testing.assert_array_equal(per_leg.fn, [3, 20, 0, 0])
+    np.testing.assert_allclose(per_leg.precision[0], 17 / 24, rtol=1e-6)
+    np.testing.assert_allclose(per_leg.recall[:2], [17 / 20, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(per_leg.f1[0], 2 * 17 / (2 * 17 + 7 + 3), rtol=1e-6)
+    assert np.isnan(per_leg.precision[1]) and np.isnan(per_leg.event_recall[2])
+    np.testing.assert_array_equal(per_leg.n_events, [1, 1, 0, 0])
+    np.testing.assert_allclose(per_leg.event_recall[:2], [1.0, 0.0])
+    np.testing.assert_allclose(per_leg.latency_median_s[0], 0.003, rtol=1e-5)
+    np.testing.assert_allclose(per_leg.flagged_fraction[:2], [17 / 20, 0.0], rtol=1e-6)
+    # LF: 1 rise outside events, stance outside the event: 80 - 20 samples = 1 ms * 60
+    np.testing.assert_allclose(per_leg.false_alarms_per_stance_min[0], 1 / (0.060 / 60), rtol=1e-5)
+    np.testing.assert_allclose(per_leg.false_alarms_per_stance_min[2], 0.0)
+    np.testing.assert_array_equal(pooled.tp, 17)
+    np.testing.assert_allclose(pooled.event_recall, 0.5)
+    np.testing.assert_allclose(pooled.recall, 17 / 40, rtol=1e-6)
+    np.testing.assert_allclose(pooled.latency_p95_s, 0.003, rtol=1e-5)
+    np.testing.assert_allclose(
+        pooled.false_alarms_per_stance_min, 1 / ((4 * 80 - 40) * DT / 60), rtol=1e-5
+    )
+
+
+def test_flag_high_before_event_is_not_a_rise_inside_it(metrics_jit):
+    n = 60
+    stance = np.ones((n, 4), bool)
+    label = np.zeros((n, 4), bool)
+    label[20:40, 0] = True
+    pred = np.zeros((n, 4), bool)
+    pred[15:40, 0] = True  # rose before the event
+    per_leg, _ = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    assert per_leg.event_recall[0] == 0.0 and per_leg.false_alarms_per_stance_min[0] > 0
+    np.testing.assert_allclose(per_leg.flagged_fraction[0], 1.0)
+
+
+def test_metrics_pool_over_rollouts(metrics_jit, rng):
+    pred, label = rng.random((2, 3, 200, 4)) > 0.7
+    stance = rng.random((3, 200, 4)) > 0.2
+    per_leg, pooled = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    singles = [metrics_jit(pred[i], label[i], stance[i], DT, 0.003, 0.005)[0] for i in range(3)]
+    np.testing.assert_array_equal(per_leg.tp, sum(s.tp for s in singles))
+    np.testing.assert_array_equal(per_leg.n_events, sum(s.n_events for s in singles))
+    np.testing.assert_array_equal(pooled.fp, np.sum(per_leg.fp))
+    tp = np.sum(stance & pred & label, axis=(0, 1))
+    np.testing.assert_array_equal(per_leg.tp, tp)
