@@ -41,6 +41,7 @@ and measured samples before the first desired one are dropped. Contact is
 estimated from the efforts, on level ground.
 """
 
+import functools
 import os
 import zipfile
 from pathlib import Path
@@ -168,15 +169,23 @@ def normalize_log(
     return out
 
 
-def _feet_from_joints(arrays: dict) -> dict[str, np.ndarray]:
+@functools.cache
+def _jitted():
+    """The jit-compiled model functions the readers use (built once, on first use)."""
     import jax
 
     from jaxslip.model import kinematics
+    from jaxslip.model.contact import estimate_contact
 
+    feet = jax.jit(lambda q, qd: (kinematics.foot_positions(q), kinematics.foot_velocities(q, qd)))
+    return feet, jax.jit(estimate_contact, static_argnames=("f_min",))
+
+
+def _feet_from_joints(arrays: dict) -> dict[str, np.ndarray]:
+    import jax
+
+    feet, _ = _jitted()
     with jax.enable_x64(True):
-        feet = jax.jit(
-            lambda q, qd: (kinematics.foot_positions(q), kinematics.foot_velocities(q, qd))
-        )
         pos, vel = feet(arrays["q"], arrays["qd"])
         pos_d, vel_d = feet(arrays["q_des"], arrays["qd_des"])
         return {
@@ -190,10 +199,9 @@ def _feet_from_joints(arrays: dict) -> dict[str, np.ndarray]:
 def _estimate_contact(arrays: dict, gravity_b, f_min: float):
     import jax
 
-    from jaxslip.model.contact import estimate_contact
-
+    _, estimate = _jitted()
     with jax.enable_x64(True):
-        force, contact = jax.jit(estimate_contact, static_argnames=("f_min",))(
+        force, contact = estimate(
             arrays["q"], arrays["qd"], arrays["tau"], gravity_b, f_min=float(f_min)
         )
         return np.asarray(force), np.asarray(contact, bool)

@@ -1,0 +1,235 @@
+import numpy as np
+import pytest
+from _detect_data import synthetic_log
+
+from jaxslip import logs
+from jaxslip.errors import InputError
+from jaxslip.model import hyq
+
+N = 60
+
+
+@pytest.fixture(scope="module")
+def foot_log():
+    log = synthetic_log(np.random.default_rng(5), n=N, slip=(20, 40))
+    del log["label"]
+    return log
+
+
+def joint_log(rng, with_contact=False):
+    q = hyq.Q_NOMINAL + rng.normal(0, 0.05, (N, 12))
+    out = {
+        "t": np.arange(N) * 1e-3,
+        "q": q,
+        "qd": rng.normal(0, 0.3, (N, 12)),
+        "q_des": q + rng.normal(0, 0.01, (N, 12)),
+        "qd_des": rng.normal(0, 0.3, (N, 12)),
+        "tau": rng.normal(0, 40.0, (N, 12)),
+    }
+    if with_contact:
+        out["contact"] = rng.random((N, 4)) > 0.5
+    return out
+
+
+def test_npz_foot_level_round_trip(tmp_path, foot_log):
+    np.savez(tmp_path / "log.npz", **foot_log)
+    got = logs.read_log(tmp_path / "log.npz")
+    for key, value in foot_log.items():
+        np.testing.assert_array_equal(got[key], value)
+    assert got["contact"].dtype == bool
+
+
+def test_npz_joint_level_uses_kinematics_and_estimates_contact(tmp_path, rng):
+    import jax
+
+    from jaxslip.model import contact, kinematics
+
+    raw = joint_log(rng)
+    np.savez(tmp_path / "j.npz", **raw)
+    got = logs.read_log(tmp_path / "j.npz", contact_f_min=30.0)
+    with jax.enable_x64(True):
+        pos = jax.jit(kinematics.foot_positions)(raw["q"])
+        np.testing.assert_allclose(got["foot_pos_b"], pos, rtol=1e-12)
+        vel = jax.jit(kinematics.foot_velocities)(raw["q_des"], raw["qd_des"])
+        np.testing.assert_allclose(got["foot_vel_des_b"], vel, rtol=1e-12, atol=1e-12)
+        _, estimate = logs._jitted()  # the reader's compiled copy of contact.estimate_contact
+        force, alpha = estimate(raw["q"], raw["qd"], raw["tau"], None, f_min=30.0)
+    assert logs._jitted()[1].__wrapped__ is contact.estimate_contact
+    np.testing.assert_array_equal(got["contact"], alpha)
+    np.testing.assert_allclose(got["grf_b"], force, rtol=1e-9, atol=1e-9)
+    assert got["contact"].any() and not got["contact"].all()
+
+
+def _bad_cases(foot_log, rng):
+    t_back = foot_log["t"].copy()
+    t_back[10] = t_back[9]
+    nan = foot_log["foot_vel_b"].copy()
+    nan[3, 1, 2] = np.nan
+    inf = foot_log["foot_pos_b"].copy()
+    inf[0, 0, 0] = np.inf
+    no_contact = {k: v for k, v in foot_log.items() if k != "contact"}
+    return {
+        "missing t": ({k: v for k, v in foot_log.items() if k != "t"}, "t"),
+        "missing foot key": (
+            {k: v for k, v in foot_log.items() if k != "foot_vel_b"},
+            "foot_vel_b",
+        ),
+        "wrong shape": ({**foot_log, "foot_pos_b": foot_log["foot_pos_b"][:, :3]}, "foot_pos_b"),
+        "nan": ({**foot_log, "foot_vel_b": nan}, "foot_vel_b"),
+        "inf": ({**foot_log, "foot_pos_b": inf}, "foot_pos_b"),
+        "t not increasing": ({**foot_log, "t": t_back}, "t"),
+        "t 2-d": ({**foot_log, "t": foot_log["t"][:, None]}, "t"),
+        "contact not boolean": ({**foot_log, "contact": foot_log["contact"] * 2}, "contact"),
+        "no contact, no tau": (no_contact, "q"),
+        "strings": ({**foot_log, "contact": np.array(["a"] * N)}, "contact"),
+        "joint level incomplete": ({"t": foot_log["t"], "q": np.zeros((N, 12))}, "qd"),
+    }
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["missing t", "missing foot key", "wrong shape", "nan", "inf", "t not increasing", "t 2-d"]
+    + ["contact not boolean", "no contact, no tau", "strings", "joint level incomplete"],
+)
+def test_npz_bad_inputs(tmp_path, foot_log, rng, case):
+    raw, field = _bad_cases(foot_log, rng)[case]
+    path = tmp_path / "bad.npz"
+    np.savez(path, **raw)
+    with pytest.raises(InputError) as err:
+        logs.read_log(path)
+    assert err.value.source == str(path) and err.value.field == field
+
+
+@pytest.mark.parametrize("content", [b"", b"not a zip at all", b"PK\x03\x04broken"])
+def test_unreadable_npz(tmp_path, content):
+    path = tmp_path / "x.npz"
+    path.write_bytes(content)
+    with pytest.raises(InputError, match="cannot read"):
+        logs.read_log(path)
+
+
+def test_missing_file_and_unknown_format(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        logs.read_log(tmp_path / "nope.npz")
+    (tmp_path / "log.txt").write_text("x")
+    with pytest.raises(InputError, match="unknown log format"):
+        logs.read_log(tmp_path / "log.txt")
+
+
+def write_csv(path, log, drop=(), edit=None):
+    names, cols = [], []
+    for key, value in log.items():
+        for j, name in enumerate(logs.csv_columns(key)):
+            if name in drop:
+                continue
+            names.append(name)
+            cols.append(value.reshape(len(log["t"]), -1)[:, j] if key != "t" else value)
+    lines = [",".join(names)] + [",".join(repr(float(c[k])) for c in cols) for k in range(N)]
+    if edit:
+        lines = edit(lines)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_csv_round_trip(tmp_path, foot_log):
+    got = logs.read_log(write_csv(tmp_path / "log.csv", foot_log))
+    for key, value in foot_log.items():
+        np.testing.assert_array_equal(got[key], value)
+
+
+def test_csv_joint_level(tmp_path, rng):
+    raw = joint_log(rng, with_contact=True)
+    got = logs.read_log(write_csv(tmp_path / "j.csv", raw))
+    np.testing.assert_array_equal(got["contact"], raw["contact"])
+    assert got["foot_pos_b"].shape == (N, 4, 3)
+
+
+def test_csv_bad_inputs(tmp_path, foot_log):
+    with pytest.raises(InputError) as err:
+        logs.read_log(write_csv(tmp_path / "a.csv", foot_log, drop=("foot_vel_b_RH_z",)))
+    assert err.value.field == "foot_vel_b_RH_z"
+
+    def garble(lines):
+        lines[3] = lines[3].replace(lines[3].split(",")[2], "abc", 1)
+        return lines
+
+    with pytest.raises(InputError, match="not a number in row 4"):
+        logs.read_log(write_csv(tmp_path / "b.csv", foot_log, edit=garble))
+
+    def blank(lines):
+        cells = lines[5].split(",")
+        cells[1] = ""
+        lines[5] = ",".join(cells)
+        return lines
+
+    with pytest.raises(InputError, match="NaN"):
+        logs.read_log(write_csv(tmp_path / "c.csv", foot_log, edit=blank))
+    with pytest.raises(InputError, match="cells"):
+        logs.read_log(write_csv(tmp_path / "d.csv", foot_log, edit=lambda ls: ls + ["1,2"]))
+    (tmp_path / "e.csv").write_bytes(b"")
+    with pytest.raises(InputError, match="empty"):
+        logs.read_log(tmp_path / "e.csv")
+
+
+def write_bag(path, raw, ros1=False, topics=("/joint_states", "/joint_states_des"), shuffle=None):
+    """Writes raw's joint arrays as two sensor_msgs/JointState topics with rosbags."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    js, header, stamp = (
+        store.types[n]
+        for n in (
+            "sensor_msgs/msg/JointState",
+            "std_msgs/msg/Header",
+            "builtin_interfaces/msg/Time",
+        )
+    )
+    names = [n for n in hyq.JOINT_NAMES]
+    order = np.arange(12) if shuffle is None else shuffle
+    if ros1:
+        from rosbags.rosbag1 import Writer
+
+        writer, serialize = Writer(path), store.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer
+
+        writer, serialize = Writer(path, version=8), store.serialize_cdr
+    with writer:
+        conns = [writer.add_connection(tp, js.__msgtype__, typestore=store) for tp in topics]
+        for k, t in enumerate(raw["t"]):
+            sec = int(t // 1)
+            hdr = header(stamp=stamp(sec=sec + 100, nanosec=int(round((t - sec) * 1e9))),
+                         frame_id="", **({"seq": k} if ros1 else {}))  # fmt: skip
+            fields = [("q", "qd", "tau"), ("q_des", "qd_des", None)]
+            for conn, (p, v, e) in zip(conns, fields, strict=True):
+                msg = js(
+                    header=hdr,
+                    name=[names[i] for i in order],
+                    position=raw[p][k][order],
+                    velocity=raw[v][k][order],
+                    effort=raw[e][k][order] if e else np.zeros(0),
+                )
+                writer.write(conn, int((t + 100) * 1e9), serialize(msg, js.__msgtype__))
+    return path
+
+
+@pytest.mark.parametrize("ros1", [False, True])
+def test_rosbag_round_trip(tmp_path, rng, ros1):
+    raw = joint_log(rng)
+    shuffle = rng.permutation(12)
+    path = write_bag(tmp_path / ("log.bag" if ros1 else "log_ros2"), raw, ros1, shuffle=shuffle)
+    got = logs.read_log(path)
+    np.testing.assert_allclose(got["t"] - 100.0, raw["t"], atol=1e-6)
+    for key in ("q", "qd", "tau", "q_des", "qd_des"):
+        np.testing.assert_array_equal(got[key], raw[key])
+    assert got["contact"].shape == (N, 4)
+
+
+def test_rosbag_topics_are_configurable_and_checked(tmp_path, rng):
+    raw = joint_log(rng)
+    path = write_bag(tmp_path / "b", raw, topics=("/hyq/js", "/hyq/js_des"))
+    with pytest.raises(InputError) as err:
+        logs.read_log(path)
+    assert err.value.field == "/joint_states"
+    got = logs.read_log(path, topics=logs.RosTopics("/hyq/js", "/hyq/js_des"))
+    np.testing.assert_array_equal(got["q"], raw["q"])
