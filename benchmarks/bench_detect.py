@@ -1,0 +1,131 @@
+"""Detection speed: batch throughput (vs numpy, same run) and streaming step latency.
+
+Run: ``JAX_PLATFORMS=cpu python benchmarks/bench_detect.py``. Compilation is
+timed apart from execution (AOT ``lower().compile()``).
+"""
+
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from _detect_data import numpy_detector, synthetic_log  # noqa: E402
+
+from jaxslip.detect import runtime, thesis  # noqa: E402
+
+CFG = runtime.validate_config(
+    {"schema_version": 1, "margin_m": 0.3, "eps_v": [0.5] * 4, "eps_v_percentile": 99.0,
+     "eps_p": 0.005, "lowpass_cutoff_hz": 20.0, "contact_f_min": 50.0, "provenance": {}}
+)  # fmt: skip
+KEYS = (*runtime.FOOT_KEYS, "contact", "t")
+
+
+def long_log(n):
+    base = synthetic_log(np.random.default_rng(0), n=4000)
+    reps = n // 4000
+    log = {k: np.concatenate([base[k]] * reps) for k in KEYS if k != "t"}
+    log["t"] = np.arange(n) * 1e-3
+    return log
+
+
+def best_of(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_batch(n, dtype):
+    log = long_log(n)
+    with jax.enable_x64(dtype == np.float64):
+        params = CFG.to_params(dtype)
+        args = [np.asarray(log[k], dtype if k != "contact" else bool) for k in KEYS]
+        t0 = time.perf_counter()
+        fn = (
+            jax.jit(lambda *a: thesis.detect(*a, form="hard", eps_v_mode="absolute"))
+            .lower(*args, params)
+            .compile()
+        )
+        compile_s = time.perf_counter() - t0
+        jax.block_until_ready(fn(*args, params))
+        run_s = best_of(lambda: jax.block_until_ready(fn(*args, params)), 7)
+    np_s = best_of(lambda: numpy_detector(log, 0.3, CFG.eps_v, 0.005, 20.0), 2)
+    return {"T": n, "dtype": np.dtype(dtype).name, "compile_s": compile_s, "jax_s": run_s,
+            "numpy_s": np_s, "jax_Mls": 4 * n / run_s / 1e6, "numpy_Mls": 4 * n / np_s / 1e6,
+            "ratio": np_s / run_s}  # fmt: skip
+
+
+def latencies(step, samples, n_warm=2000):
+    for s in samples[:n_warm]:
+        step(s)
+    out = np.empty(len(samples) - n_warm)
+    clock = time.perf_counter_ns  # garbage collection stays on, as in a real loop
+    for i, s in enumerate(samples[n_warm:]):
+        t0 = clock()
+        step(s)
+        out[i] = clock() - t0
+    return np.percentile(out, [50, 99]) / 1e3
+
+
+def bench_streaming(n=60000):
+    log = long_log(n)
+    samples = [{k: log[k][i] for k in KEYS} for i in range(n)]
+    det = runtime.StreamingDetector(CFG)
+    python_us = latencies(det.step, samples)
+    # Alternative: the same step as an AOT-compiled XLA call (float64), state passed in/out.
+    with jax.enable_x64(True):
+        from jaxslip.detect import signals
+
+        params = CFG.to_params(np.float64)
+
+        def xla_step(state, t, pos, vel, pos_d, vel_d, contact):
+            (dv_prev, dp_prev), t_prev = state
+            dv = signals.scaled_velocity_deviation(vel_d, vel, params.margin_m)
+            dp = signals.position_deviation(pos_d, pos)
+            a = signals.lowpass_gain(t - t_prev, params.lowpass_cutoff_hz)
+            dv, dp = dv_prev + a * (dv - dv_prev), dp_prev + a * (dp - dp_prev)
+            flags = contact & (dv > params.eps_v) & (dp > params.eps_p)
+            return ((dv, dp), t), flags
+
+        args = (
+            ((np.zeros(4), np.zeros(4)), 0.0),
+            1e-3,
+            *(log[k][0] for k in runtime.FOOT_KEYS),
+            log["contact"][0],
+        )
+        compiled = jax.jit(xla_step).lower(*args).compile()
+        state = [args[0]]
+
+        def call(s):
+            state[0], flags = compiled(
+                state[0], s["t"], s["foot_pos_b"], s["foot_vel_b"], s["foot_pos_des_b"],
+                s["foot_vel_des_b"], s["contact"],
+            )  # fmt: skip
+            return np.asarray(flags)
+
+        xla_us = latencies(call, samples[:20000])
+    return {"python_p50_us": python_us[0], "python_p99_us": python_us[1],
+            "xla_aot_p50_us": xla_us[0], "xla_aot_p99_us": xla_us[1]}  # fmt: skip
+
+
+def main():
+    cpu = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
+    model = next((ln.split(":", 1)[1].strip() for ln in cpu.splitlines() if "Model name" in ln), "")
+    info = {"cpu": model, "python": platform.python_version(), "jax": jax.__version__,
+            "numpy": np.__version__, "date": time.strftime("%Y-%m-%d")}  # fmt: skip
+    print(json.dumps(info))
+    for n, dtype in ((60000, np.float32), (60000, np.float64), (600000, np.float64)):
+        print(json.dumps(bench_batch(n, dtype)))
+    print(json.dumps(bench_streaming()))
+
+
+if __name__ == "__main__":
+    main()
