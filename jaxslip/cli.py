@@ -24,6 +24,28 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.required = True
     # Commands register themselves below, one block each.
 
+    # simulate (issue 3): batched MJX rollouts -> dataset.
+    p = sub.add_parser(
+        "simulate",
+        help="simulate HyQ rollouts in MJX and write a dataset",
+        description="Simulates HyQ walking (crawl/trot) over ground with ice patches in "
+        "MuJoCo MJX and writes sensor logs and ground-truth slip labels to DIR "
+        "(manifest.json + chunk_*.npz). Rerun with the same arguments to resume.",
+    )
+    p.add_argument("--scenario", required=True, choices=_scenario_names(), help="scenario")
+    p.add_argument("--rollouts", type=_positive_int, default=8, help="number of rollouts N")
+    p.add_argument(
+        "--seconds", type=_positive_float, default=None, help="rollout length (default: scenario)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="dataset seed")
+    p.add_argument("--out", required=True, metavar="DIR", help="dataset directory")
+    p.add_argument("--batch", type=_positive_int, default=8, help="rollouts simulated at once")
+    p.add_argument("--v-slip", type=_positive_float, default=0.05, help="slip threshold [m/s]")
+    p.add_argument(
+        "--noise-scale", type=_nonneg_float, default=1.0, help="presets: sensor noise multiplier"
+    )
+    p.set_defaults(func=_cmd_simulate)
+
     # detect (issue 4): hard-threshold thesis detector on a robot log.
     p = sub.add_parser(
         "detect",
@@ -47,6 +69,73 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_detect)
     return parser
+
+
+def _scenario_names() -> tuple[str, ...]:
+    # kept in sync with jaxslip.model.scenarios.SCENARIOS (checked by a test);
+    # importing it here would load JAX for every --help
+    return ("crawl-one", "crawl-multi", "trot-one", "trot-multi", "random")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = _nonneg_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    """``jaxslip simulate``: runs the scenario's rollouts and writes the dataset."""
+    from tqdm import tqdm
+
+    from jaxslip.model import scenarios, simulate
+
+    seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.scenario]
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise InputError("--out", None, f"{args.out} exists and is not a directory")
+    total = args.rollouts * int(round(seconds * 1000))
+    with tqdm(total=total, unit="step", unit_scale=True, desc=f"simulate {args.scenario}") as bar:
+
+        def progress(done, _total):
+            bar.update(done - bar.n)
+
+        manifest = simulate.generate_dataset(
+            args.out,
+            args.scenario,
+            args.rollouts,
+            seconds,
+            args.seed,
+            batch=min(args.batch, args.rollouts),
+            v_slip=args.v_slip,
+            noise_scale=args.noise_scale,
+            on_progress=progress,
+        )
+    c = manifest["counts"]
+    print(
+        f"wrote {args.out}: {c['rollouts']} rollouts x {seconds:g} s, "
+        f"{c['valid']} valid, {c['invalid']} invalid (fallen or diverged)"
+    )
+    return 0
 
 
 def _writable(path: str, option: str) -> str:

@@ -32,6 +32,8 @@ class RobotState(NamedTuple):
       q: (12,) joint angles [rad].
       qd: (12,) joint velocities [rad/s].
       bias_legs: (12,) joint-space gravity + Coriolis torques (qfrc_bias) [Nm].
+      contact: (4,) bool, feet in contact at the last step (a real robot's
+        contact estimate).
     """
 
     base_pos_w: jax.Array
@@ -41,6 +43,7 @@ class RobotState(NamedTuple):
     q: jax.Array
     qd: jax.Array
     bias_legs: jax.Array
+    contact: jax.Array
 
 
 class ControllerParams(NamedTuple):
@@ -70,6 +73,8 @@ class Command(NamedTuple):
     tau: jax.Array  # (12,) joint torques, clipped to +-150 Nm [Nm]
     q_des: jax.Array  # (12,) joint targets [rad]
     qd_des: jax.Array  # (12,) joint velocity targets [rad/s]
+    foot_pos_des_b: jax.Array  # (4, 3) desired feet in B [m]
+    foot_vel_des_b: jax.Array  # (4, 3) desired foot velocities in B [m/s]
 
 
 IK_ITERATIONS = 2
@@ -187,16 +192,22 @@ def control(
     Returns:
       (new controller state, command).
     """
-    q_des = inverse_kinematics(ref.foot_pos_des_b, state.q_des)
-    jac_des = kinematics.leg_jacobians(q_des)
-    qd_des = jnp.linalg.solve(jac_des, ref.foot_vel_des_b[..., None])[..., 0].reshape(12)
-    tau_pd = params.kp_joint * (q_des - robot.q) + params.kd_joint * (qd_des - robot.qd)
-
-    # trunk wrench in W
     rot = quat_to_mat(robot.base_quat_w)
     yaw = jnp.arctan2(rot[1, 0], rot[0, 0])
     cy, sy = jnp.cos(yaw), jnp.sin(yaw)
     rot_yaw = jnp.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    # The planner works in the horizontal frame H (trunk origin, yaw-aligned,
+    # z up), so swing heights and footholds are relative to level ground
+    # whatever the trunk's roll and pitch; rotate into B with the attitude.
+    rot_hb = rot_yaw.T @ rot  # B -> H
+    foot_pos_des_b = ref.foot_pos_des_b @ rot_hb
+    foot_vel_des_b = ref.foot_vel_des_b @ rot_hb
+    q_des = inverse_kinematics(foot_pos_des_b, state.q_des)
+    jac_des = kinematics.leg_jacobians(q_des)
+    qd_des = jnp.linalg.solve(jac_des, foot_vel_des_b[..., None])[..., 0].reshape(12)
+    tau_pd = params.kp_joint * (q_des - robot.q) + params.kd_joint * (qd_des - robot.qd)
+
+    # trunk wrench in W
     vel_des_w = rot_yaw @ jnp.concatenate([ref.base_vel_des_b, jnp.zeros(1)])
     omega_w = rot @ robot.base_angvel_b
     att_err = 0.5 * jnp.array(
@@ -221,11 +232,21 @@ def control(
     moment = -params.kp_attitude * att_err_w - params.kd_angvel * (omega_w - omega_des_w)
     feet_b = kinematics.foot_positions(robot.q)
     lever_w = (feet_b - params.com_b[None, :]) @ rot.T
-    f_w = distribute_wrench(jnp.concatenate([force, moment]), lever_w, ref.load, params.mu_assumed)
+    # support only from feet that are planned in stance and touch the ground: a
+    # late foot pushed down before touchdown would hit the ground at speed
+    load = ref.load * robot.contact
+    f_w = distribute_wrench(jnp.concatenate([force, moment]), lever_w, load, params.mu_assumed)
     f_b = f_w @ rot  # rows: R^T f_i
     jac = kinematics.leg_jacobians(robot.q)
     tau_ff = -jnp.einsum("lji,lj->li", jac, f_b).reshape(12)
 
     tau = tau_pd + robot.bias_legs + tau_ff
     tau = jnp.clip(tau, -hyq.TORQUE_LIMIT_NM, hyq.TORQUE_LIMIT_NM)
-    return ControllerState(q_des=q_des), Command(tau=tau, q_des=q_des, qd_des=qd_des)
+    command = Command(
+        tau=tau,
+        q_des=q_des,
+        qd_des=qd_des,
+        foot_pos_des_b=foot_pos_des_b,
+        foot_vel_des_b=foot_vel_des_b,
+    )
+    return ControllerState(q_des=q_des), command

@@ -6,12 +6,20 @@ Python branch). Its output is what HyQ's controller provides to the slip
 detector: desired foot positions and velocities in B, and the planned
 stance/swing phase of each leg.
 
+The planner works in the horizontal frame H: origin at the trunk, yaw-aligned
+with B, z up. The controller rotates its output into B with the trunk's roll
+and pitch, so swing heights and footholds stay relative to level ground. For
+brevity the fields below keep the suffix ``_b``; they equal B for a level
+trunk.
+
 Both gaits share one cyclic foot pattern. A cycle of length ``cycle_s`` gives
 each leg one swing window ``[offset_i, offset_i + swing_frac)`` (fractions of
 the cycle). During stance the foot moves backwards in B at the trunk's
 commanded velocity, from +L/2 to -L/2 about its nominal foothold with
-L = v (1 - swing_frac) cycle_s; during swing it returns along a cycloid with a
-``step_height_m`` bump. Feet move in B, so a foot that tracks its desired
+L = v (1 - swing_frac) cycle_s; during swing it returns along a cubic Hermite
+curve whose end velocities match the stance velocity (so the foot lifts off
+and touches down at zero speed in W, no scuffing), with a ``step_height_m``
+bump. Feet move in B, so a foot that tracks its desired
 position while in stance carries the trunk forward.
 
 * Trot: diagonal pairs LF+RH and RF+LH swing half a cycle apart;
@@ -42,6 +50,8 @@ CRAWL_ORDER = (2, 0, 3, 1)
 CRAWL_SHIFT_FRACTION = 0.6
 # Standing time before the gait starts, and the speed ramp after it [s].
 STAND_S = 0.5
+# Stance feet are commanded this far below level ground [m].
+STANCE_DEPTH_M = 0.01
 RAMP_S = 1.0
 # Swing-leg load fade-out before lift-off and fade-in after touchdown [s].
 FADE_OUT_S = 0.15
@@ -105,8 +115,8 @@ def default_params(gait: str = "trot", speed_mps: float = 0.3, **overrides) -> G
         gait=GAITS[gait],
         vel_cmd_b=np.array([speed_mps, 0.0]),
         yaw_rate=0.0,
-        step_height_m=0.1 if gait == "crawl" else 0.08,
-        period_s=1.6 if gait == "crawl" else 0.6,
+        step_height_m=0.1 if gait == "crawl" else 0.06,
+        period_s=1.6 if gait == "crawl" else 0.7,
         duty=0.6,
         crawl_swing_frac=0.375,
         base_height_m=hyq.nominal_base_height(),
@@ -121,6 +131,7 @@ def default_params(gait: str = "trot", speed_mps: float = 0.3, **overrides) -> G
 
 
 def nominal_footholds_b(base_height_m: jax.Array) -> jax.Array:
+    # the foot-site height when the sphere touches level ground (no stance depth)
     """Nominal stance footholds in B (4, 3) for a trunk at ``base_height_m`` [m]."""
     xy = _nominal_feet_b()[:, :2]
     z = -(base_height_m - hyq.FOOT_RADIUS_M)
@@ -217,11 +228,24 @@ def _feet(params: GaitParams, t: jax.Array):
     xy_stance = stride * (0.5 - s_stance)[:, None]
     # swing: cycloid from -L/2 to +L/2, height bump
     s_swing = jnp.clip(phase / swing, 0.0, 1.0)
-    cyc = s_swing - jnp.sin(2.0 * jnp.pi * s_swing) / (2.0 * jnp.pi)
-    xy_swing = stride * (cyc - 0.5)[:, None]
-    z_swing = params.step_height_m * 0.5 * (1.0 - jnp.cos(2.0 * jnp.pi * s_swing))
+    # cubic Hermite from -L/2 to +L/2 whose end velocities equal the stance
+    # velocity, so the foot leaves and meets the ground at zero speed in W
+    m = -swing / (1.0 - swing)
+    s2, s3 = s_swing**2, s_swing**3
+    hermite = (
+        -0.5 * (2 * s3 - 3 * s2 + 1)
+        + m * (s3 - 2 * s2 + s_swing)
+        + 0.5 * (-2 * s3 + 3 * s2)
+        + m * (s3 - s2)
+    )
+    xy_swing = stride * hermite[:, None]
+    # lift off fast (sine rise, no scuffing), touch down softly (cosine descent)
+    rise = jnp.sin(jnp.pi * s_swing)
+    descend = 0.5 * (1.0 + jnp.cos(2.0 * jnp.pi * (s_swing - 0.5)))
+    z_swing = params.step_height_m * jnp.where(s_swing <= 0.5, rise, descend)
     xy = jnp.where(stance[:, None], xy_stance, xy_swing)
-    z = jnp.where(stance, 0.0, z_swing)
+    # stance feet aim slightly below the ground so that a foot always reaches it
+    z = jnp.where(stance, 0.0, z_swing) - STANCE_DEPTH_M
     shift = _com_shift(params, t_gait)
     pos = nominal + jnp.concatenate([xy - shift[None, :], z[:, None]], -1)
     # load share: fade out before lift-off, fade in after touchdown

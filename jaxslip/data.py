@@ -1,0 +1,262 @@
+"""The one dataset format: simulated rollouts on disk (SPEC §10).
+
+A dataset is a directory::
+
+    DIR/manifest.json        scenario, seed, config, label parameters, versions,
+                             device, chunk list, counts of valid/invalid rollouts
+    DIR/chunk_00000.npz      rollouts [0, n0): arrays with a leading rollout axis
+    DIR/chunk_00001.npz      rollouts [n0, n1) ...
+
+Every array in a chunk has a leading rollout axis (N, T, ...) except ``t``
+(T,), common to all rollouts. Keys are the robot-log names of SPEC §10
+(``foot_pos_b``, ``foot_vel_b``, ``foot_pos_des_b``, ``foot_vel_des_b``, ``q``,
+``qd``, ``q_des``, ``qd_des``, ``tau``, ``gravity_b``), the IMU readings
+(``imu_gyro_b``, ``imu_acc_b``), the ground truth (``contact_true``,
+``contact_force_n``, ``foot_vel_w``, ``slip_label``, ``stance_planned``,
+``foot_mu``, ``base_pos_w``, ``base_quat_w``, ``base_vel_w``), and per rollout
+``valid`` (N,) and ``rollout_index`` (N,).
+
+Chunks and the manifest are written atomically (temporary file in the same
+directory, then ``os.replace``), so an interrupted run leaves only whole
+chunks, and a rerun with the same arguments resumes at the first missing one.
+"""
+
+import json
+import os
+import pathlib
+import platform
+import tempfile
+from collections.abc import Iterator
+
+import numpy as np
+
+from jaxslip.errors import InputError
+
+MANIFEST = "manifest.json"
+FORMAT_VERSION = 1
+
+
+def chunk_name(index: int) -> str:
+    """File name of chunk ``index``."""
+    return f"chunk_{index:05d}.npz"
+
+
+def atomic_write_bytes(path: pathlib.Path, write) -> None:
+    """Calls ``write(file)`` on a temporary file beside ``path``, then renames it."""
+    path = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: pathlib.Path, obj: dict) -> None:
+    """Writes ``obj`` as indented JSON, atomically."""
+    text = json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n"
+    atomic_write_bytes(path, lambda f: f.write(text.encode()))
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def versions() -> dict:
+    """Versions of the packages that determine the results."""
+    import jax
+    import mujoco
+
+    import jaxslip
+
+    out = {
+        "jaxslip": jaxslip.__version__,
+        "jax": jax.__version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+    try:
+        from importlib.metadata import version
+
+        out["mujoco-mjx"] = version("mujoco-mjx")
+        out["optax"] = version("optax")
+    except Exception:  # noqa: BLE001 - metadata is informative only
+        pass
+    return out
+
+
+def device_info() -> dict:
+    """The JAX backend and devices used."""
+    import jax
+
+    devices = jax.devices()
+    return {
+        "backend": jax.default_backend(),
+        "devices": [d.device_kind for d in devices],
+        "count": len(devices),
+        "host": platform.node(),
+    }
+
+
+class DatasetWriter:
+    """Writes a dataset chunk by chunk; resumes an interrupted run.
+
+    Args:
+      out_dir: dataset directory (created if needed).
+      header: manifest fields that identify the run (scenario, seed, config,
+        labels, ...). A directory holding a manifest with a different header
+        is refused rather than mixed.
+    """
+
+    IDENTITY_KEYS = (
+        "format_version",
+        "scenario",
+        "seed",
+        "rollouts",
+        "seconds",
+        "config",
+        "labels",
+    )
+
+    def __init__(self, out_dir: str | os.PathLike, header: dict):
+        self.dir = pathlib.Path(out_dir)
+        self.header = {"format_version": FORMAT_VERSION, **header}
+        self.dir.mkdir(parents=True, exist_ok=True)
+        path = self.dir / MANIFEST
+        if path.exists():
+            old = _read_manifest(self.dir)
+            ident = lambda h: {k: h.get(k) for k in self.IDENTITY_KEYS}  # noqa: E731
+            if json.loads(json.dumps(ident(old), default=_json_default)) != json.loads(
+                json.dumps(ident(self.header), default=_json_default)
+            ):
+                raise InputError(
+                    str(path),
+                    None,
+                    "holds a different dataset (scenario, seed, rollouts, seconds or config "
+                    "differ); choose another --out directory or delete it",
+                )
+            self.chunks = old.get("chunks", [])
+        else:
+            self.chunks = []
+        self._write_manifest(complete=False)
+
+    def has_chunk(self, index: int) -> bool:
+        """Whether chunk ``index`` was already written (by this or an earlier run)."""
+        return (
+            any(c["index"] == index for c in self.chunks)
+            and (self.dir / chunk_name(index)).exists()
+        )
+
+    def write_chunk(self, index: int, arrays: dict) -> None:
+        """Writes one chunk of rollouts atomically and records it in the manifest."""
+        n = int(arrays["valid"].shape[0])
+        atomic_write_bytes(self.dir / chunk_name(index), lambda f: np.savez(f, **arrays))
+        entry = {
+            "index": index,
+            "file": chunk_name(index),
+            "rollouts": n,
+            "first_rollout": int(arrays["rollout_index"][0]),
+            "valid": int(np.sum(arrays["valid"])),
+        }
+        self.chunks = [c for c in self.chunks if c["index"] != index] + [entry]
+        self.chunks.sort(key=lambda c: c["index"])
+        self._write_manifest(complete=False)
+
+    def finish(self, extra: dict | None = None) -> dict:
+        """Marks the dataset complete; returns the final manifest."""
+        return self._write_manifest(complete=True, extra=extra)
+
+    def _write_manifest(self, complete: bool, extra: dict | None = None) -> dict:
+        n_valid = sum(c["valid"] for c in self.chunks)
+        n_total = sum(c["rollouts"] for c in self.chunks)
+        manifest = {
+            **self.header,
+            **(extra or {}),
+            "complete": complete,
+            "counts": {"rollouts": n_total, "valid": n_valid, "invalid": n_total - n_valid},
+            "chunks": self.chunks,
+        }
+        write_json(self.dir / MANIFEST, manifest)
+        return manifest
+
+
+def _read_manifest(directory: pathlib.Path) -> dict:
+    path = pathlib.Path(directory) / MANIFEST
+    if not path.exists():
+        raise InputError(str(directory), None, f"no {MANIFEST}: not a jaxslip dataset")
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise InputError(str(path), None, f"unreadable manifest ({err})") from None
+    if not isinstance(manifest, dict) or manifest.get("format_version") != FORMAT_VERSION:
+        raise InputError(
+            str(path),
+            "format_version",
+            f"expected {FORMAT_VERSION}, got {manifest.get('format_version')!r}",
+        )
+    if not isinstance(manifest.get("chunks"), list):
+        raise InputError(str(path), "chunks", "missing or not a list")
+    return manifest
+
+
+def load_manifest(directory: str | os.PathLike) -> dict:
+    """Reads and checks ``DIR/manifest.json``."""
+    return _read_manifest(pathlib.Path(directory))
+
+
+def iter_chunks(
+    directory: str | os.PathLike, keys: list[str] | None = None
+) -> Iterator[dict[str, np.ndarray]]:
+    """Yields the dataset's chunks in rollout order, one dict of arrays at a time.
+
+    Args:
+      directory: dataset directory.
+      keys: arrays to load (default: all). ``t``, ``valid`` and
+        ``rollout_index`` are always included.
+    """
+    directory = pathlib.Path(directory)
+    manifest = _read_manifest(directory)
+    for entry in sorted(manifest["chunks"], key=lambda c: c["first_rollout"]):
+        path = directory / entry["file"]
+        try:
+            with np.load(path) as npz:
+                names = (
+                    npz.files
+                    if keys is None
+                    else sorted(set(keys) | {"t", "valid", "rollout_index"})
+                )
+                missing = [k for k in names if k not in npz.files]
+                if missing:
+                    raise InputError(str(path), missing[0], "no such array in the dataset")
+                yield {k: npz[k] for k in names}
+        except (OSError, ValueError) as err:
+            raise InputError(str(path), None, f"unreadable chunk ({err})") from None
+
+
+def load_rollouts(
+    directory: str | os.PathLike, keys: list[str] | None = None
+) -> dict[str, np.ndarray]:
+    """Loads a whole dataset: a dict of numpy arrays with a leading rollout axis.
+
+    ``t`` is (T,); ``valid`` is (N,); every other array is (N, T, ...).
+    Invalid rollouts (fallen, diverged) are included and marked by ``valid``:
+    filter with ``data[k][data["valid"]]`` before tuning.
+    """
+    chunks = list(iter_chunks(directory, keys))
+    if not chunks:
+        raise InputError(str(directory), None, "dataset has no chunks yet")
+    out = {"t": chunks[0]["t"]}
+    for k in chunks[0]:
+        if k != "t":
+            out[k] = np.concatenate([c[k] for c in chunks], axis=0)
+    return out

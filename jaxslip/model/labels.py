@@ -1,0 +1,86 @@
+"""Ground-truth contact and slip labels (SPEC §8).
+
+A foot slips at a step when it is truly in contact (the simulator's contact
+between the foot geom and the ground carries a normal force above
+``F_CONTACT_MIN_N``) and the velocity of its contact point in W has a
+horizontal speed above ``v_slip`` (default 0.05 m/s). The raw quantities
+(normal force, contact-point velocity) are kept next to the labels so anyone
+can recompute them with other thresholds. Slip *events* (maximal runs, gap
+merging, minimum duration) are derived from the per-step labels by
+``jaxslip.detect.metrics``.
+"""
+
+import jax
+import jax.numpy as jnp
+
+from jaxslip.model import hyq, kinematics
+
+V_SLIP_MPS = 0.05
+F_CONTACT_MIN_N = 10.0
+
+
+def _cross(a: jax.Array, b: jax.Array) -> jax.Array:
+    return jnp.cross(a, b)
+
+
+def contact_point_velocities_w(
+    base_quat_w: jax.Array,
+    base_vel_w: jax.Array,
+    base_angvel_b: jax.Array,
+    q: jax.Array,
+    qd: jax.Array,
+) -> jax.Array:
+    """Velocity in W of each foot sphere's lowest point (the contact point).
+
+    x_f^w dot = x_b^w dot + R (x_f^b dot + omega_b x x_f^b)   (thesis eq. 4.1.1)
+    for the sphere centre, plus omega_shin x (-r z_W) for the contact point,
+    where omega_shin is the lower leg's angular velocity.
+
+    Args:
+      base_quat_w: (4,) trunk orientation (w, x, y, z).
+      base_vel_w: (3,) trunk origin velocity in W [m/s].
+      base_angvel_b: (3,) trunk angular velocity in B [rad/s].
+      q: (12,) joint angles [rad].
+      qd: (12,) joint velocities [rad/s].
+
+    Returns:
+      (4, 3) contact-point velocities in W [m/s].
+    """
+    from jaxslip.model.controller import quat_to_mat
+
+    rot = quat_to_mat(base_quat_w)
+    feet_b = kinematics.foot_positions(q)
+    feet_vel_b = kinematics.foot_velocities(q, qd)
+    centre_vel_w = base_vel_w + (feet_vel_b + _cross(base_angvel_b, feet_b)) @ rot.T
+    chain = kinematics.leg_chain()
+    shin_omega_b = []
+    for leg in range(4):
+        rots, _ = kinematics.leg_link_frames(q[3 * leg : 3 * leg + 3], leg)
+        axes = jnp.asarray(chain.joint_axis[leg], q.dtype)
+        omega = base_angvel_b + sum(rots[k] @ axes[k] * qd[3 * leg + k] for k in range(3))
+        shin_omega_b.append(omega)
+    shin_omega_w = jnp.stack(shin_omega_b) @ rot.T
+    down = jnp.array([0.0, 0.0, -hyq.FOOT_RADIUS_M], q.dtype)
+    return centre_vel_w + _cross(shin_omega_w, jnp.broadcast_to(down, (4, 3)))
+
+
+def slip_labels(
+    contact_force_n: jax.Array,
+    foot_vel_w: jax.Array,
+    v_slip: float = V_SLIP_MPS,
+    f_contact_min: float = F_CONTACT_MIN_N,
+) -> tuple[jax.Array, jax.Array]:
+    """Per-leg contact and slip labels from raw simulator quantities.
+
+    Args:
+      contact_force_n: (..., 4) normal contact force of each foot [N].
+      foot_vel_w: (..., 4, 3) contact-point velocities in W [m/s].
+      v_slip: horizontal speed above which a foot in contact slips [m/s].
+      f_contact_min: normal force above which a foot is in contact [N].
+
+    Returns:
+      (contact_true (..., 4) bool, slip_label (..., 4) bool).
+    """
+    contact = contact_force_n > f_contact_min
+    speed = jnp.linalg.norm(foot_vel_w[..., :2], axis=-1)
+    return contact, contact & (speed > v_slip)

@@ -1,0 +1,273 @@
+"""Scenario presets: the thesis layouts (SPEC §7) and the randomised ``random``.
+
+A scenario turns (seed, rollout index) into one rollout's ``RolloutParams``.
+Each rollout's key is ``fold_in(PRNGKey(seed), index)``, so rollout i is the
+same whatever the batch size, chunking or number of devices.
+
+Presets (robot starts at the origin heading +x, ground mu 1.0, ice mu 0.08):
+
+* ``crawl-one``: crawl at 0.02 m/s; an ice slab ahead of LF only: LF lands on
+  it at its first step and slides (mainly along y, pushed by the trunk
+  shift); the hind legs never reach it.
+* ``crawl-multi``: crawl; one slab on each leg's track, placed so the legs meet
+  ice in turn LF -> RF -> LH -> RH, one step each.
+* ``trot-one``: trot at 0.2 m/s; a slab on LF's track that LH does not reach
+  within the rollout.
+* ``trot-multi``: trot at 0.2 m/s; a slab across both front tracks (LF and
+  RF), ending before the hind legs reach it.
+* ``random``: the tuning distribution: gait (crawl or trot), speed, heading,
+  lateral speed, yaw rate, step height, period, ground friction, 0-4 ice
+  patches on the path, sensor noise; all ranges in ``RandomRanges``.
+"""
+
+import dataclasses
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxslip.model import controller, gait, sensors, simulate, terrain
+
+ICE_MU = 0.08
+GROUND_MU = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomRanges:
+    """Ranges of the ``random`` scenario (uniform unless stated)."""
+
+    p_trot: float = 0.5  # probability of trot (else crawl)
+    crawl_speed_mps: tuple = (0.01, 0.04)
+    trot_speed_mps: tuple = (0.1, 0.5)
+    lateral_speed_mps: tuple = (-0.05, 0.05)
+    yaw_rate_rps: tuple = (-0.1, 0.1)
+    crawl_step_height_m: tuple = (0.08, 0.12)
+    trot_step_height_m: tuple = (0.05, 0.07)
+    crawl_period_s: tuple = (1.2, 1.8)
+    trot_period_s: tuple = (0.6, 0.8)
+    trot_duty: tuple = (0.6, 0.7)
+    ground_mu: tuple = (0.6, 1.2)
+    ice_mu: tuple = (0.03, 0.15)
+    max_patches: int = terrain.MAX_PATCHES
+    patch_size_m: tuple = (0.3, 1.0)
+    patch_lateral_m: tuple = (-0.4, 0.4)
+    noise_scale: tuple = (0.5, 1.5)
+
+
+PRESETS = ("crawl-one", "crawl-multi", "trot-one", "trot-multi")
+SCENARIOS = PRESETS + ("random",)
+DEFAULT_SECONDS = {
+    "crawl-one": 10.0,
+    "crawl-multi": 22.0,
+    "trot-one": 5.5,
+    "trot-multi": 5.5,
+    "random": 10.0,
+}
+
+
+class _Layout(NamedTuple):
+    gait: gait.GaitParams
+    terrain: terrain.Terrain
+
+
+def _stride_w(params: gait.GaitParams) -> float:
+    """Distance the trunk travels per gait cycle [m] (= each foot's world stride)."""
+    cycle = float(params.period_s) * (4.0 if int(params.gait) == gait.CRAWL else 1.0)
+    return float(params.vel_cmd_b[0]) * cycle
+
+
+def _feet_x0() -> np.ndarray:
+    return np.asarray(gait._nominal_feet_b())
+
+
+def _preset_layout(name: str) -> _Layout:
+    feet = _feet_x0()  # nominal feet in B = W at start
+    band = 0.15  # half width of a leg's track [m]
+
+    def track(leg, x_lo, x_hi):
+        y = feet[leg, 1]
+        return ((x_lo, y - band), (x_hi, y + band), ICE_MU)
+
+    if name == "crawl-one":
+        p = gait.default_params("crawl", 0.02)
+        x = feet[0, 0] + 0.05
+        return _Layout(p, terrain.with_patches(GROUND_MU, [track(0, x, x + 0.5)]))
+    if name == "crawl-multi":
+        p = gait.default_params("crawl", 0.03, period_s=1.2)
+        s = _stride_w(p)
+        patches = []
+        # leg i meets ice at its (i+1)-th touchdown: a slab one stride long
+        # around that foothold (the foot lands about (k - 1/2) strides ahead)
+        for k, leg in enumerate((0, 1, 2, 3), start=1):
+            centre = feet[leg, 0] + (k - 0.5) * s
+            patches.append(track(leg, centre - 0.4 * s, centre + 0.4 * s))
+        return _Layout(p, terrain.with_patches(GROUND_MU, patches))
+    if name == "trot-one":
+        p = gait.default_params("trot", 0.2)
+        return _Layout(p, terrain.with_patches(GROUND_MU, [track(0, 0.55, 1.05)]))
+    if name == "trot-multi":
+        p = gait.default_params("trot", 0.2)
+        slab = ((0.55, feet[1, 1] - band), (1.05, feet[0, 1] + band), ICE_MU)
+        return _Layout(p, terrain.with_patches(GROUND_MU, [slab]))
+    raise ValueError(f"unknown preset {name!r}")
+
+
+def _uniform(key, lo_hi):
+    lo, hi = lo_hi
+    return jax.random.uniform(key, minval=lo, maxval=hi)
+
+
+def _random_rollout(key: jax.Array, ranges: RandomRanges, seconds: float):
+    """One rollout of the ``random`` scenario (traceable; vmap over keys)."""
+    k = iter(jax.random.split(key, 24))
+    is_trot = jax.random.bernoulli(next(k), ranges.p_trot)  # gait ~ Bernoulli(p_trot)
+    speed = jnp.where(
+        is_trot, _uniform(next(k), ranges.trot_speed_mps), _uniform(next(k), ranges.crawl_speed_mps)
+    )  # forward speed ~ U(range of the gait)
+    lateral = _uniform(next(k), ranges.lateral_speed_mps) * jnp.where(is_trot, 1.0, 0.2)
+    yaw_rate = _uniform(next(k), ranges.yaw_rate_rps) * jnp.where(is_trot, 1.0, 0.1)
+    step_h = jnp.where(
+        is_trot,
+        _uniform(next(k), ranges.trot_step_height_m),
+        _uniform(next(k), ranges.crawl_step_height_m),
+    )
+    period = jnp.where(
+        is_trot, _uniform(next(k), ranges.trot_period_s), _uniform(next(k), ranges.crawl_period_s)
+    )
+    base = gait.default_params("trot")
+    g = base._replace(
+        gait=jnp.where(is_trot, gait.TROT, gait.CRAWL).astype(jnp.int32),
+        vel_cmd_b=jnp.stack([speed, lateral]).astype(jnp.float32),
+        yaw_rate=yaw_rate,
+        step_height_m=step_h,
+        period_s=period,
+        duty=_uniform(next(k), ranges.trot_duty),
+    )
+    yaw0 = jax.random.uniform(next(k), minval=-jnp.pi, maxval=jnp.pi)  # heading ~ U(-pi, pi)
+    # ice patches on the path: centre a distance d ahead of the front feet
+    # (d ~ U(0, travel + 0.3 m)), lateral offset ~ U(range), sizes ~ U(range)
+    k_ = ranges.max_patches
+    n_patches = jax.random.randint(next(k), (), 0, k_ + 1)  # count ~ U{0..K}
+    travel = speed * jnp.maximum(seconds - gait.STAND_S - 0.5 * gait.RAMP_S, 0.0)
+    d = jax.random.uniform(next(k), (k_,), minval=0.0, maxval=1.0) * (travel + 0.3)
+    lat = jax.random.uniform(
+        next(k), (k_,), minval=ranges.patch_lateral_m[0], maxval=ranges.patch_lateral_m[1]
+    )
+    size = jax.random.uniform(
+        next(k), (k_, 2), minval=ranges.patch_size_m[0], maxval=ranges.patch_size_m[1]
+    )
+    direction = jnp.stack([speed, lateral]) / jnp.linalg.norm(jnp.stack([speed, lateral]))
+    normal = jnp.stack([-direction[1], direction[0]])
+    centre_b = (0.37 + d)[:, None] * direction + lat[:, None] * normal
+    c, s = jnp.cos(yaw0), jnp.sin(yaw0)
+    rot = jnp.array([[c, -s], [s, c]])
+    centre_w = centre_b @ rot.T
+    mu_ice = jax.random.uniform(
+        next(k), (k_,), minval=ranges.ice_mu[0], maxval=ranges.ice_mu[1]
+    )  # ice mu ~ U(range)
+    t = terrain.Terrain(
+        ground_mu=_uniform(next(k), ranges.ground_mu),  # ground mu ~ U(range)
+        patch_lo_w=centre_w - 0.5 * size,
+        patch_hi_w=centre_w + 0.5 * size,
+        patch_mu=mu_ice,
+        patch_active=jnp.arange(k_) < n_patches,
+    )
+    noise = sensors.sample_noise(
+        next(k), sensors.NoiseLevels(), _uniform(next(k), ranges.noise_scale)
+    )  # noise levels ~ U(0, level * scale), scale ~ U(range)
+    return g, t, noise, yaw0
+
+
+def rollout_params(
+    scenario: str,
+    seed: int,
+    indices: np.ndarray,
+    seconds: float | None = None,
+    noise_scale: float = 1.0,
+    ranges: RandomRanges = RandomRanges(),
+) -> simulate.RolloutParams:
+    """Batched ``RolloutParams`` for rollouts ``indices`` of a scenario.
+
+    Args:
+      scenario: one of ``SCENARIOS``.
+      seed: dataset seed.
+      indices: (B,) global rollout indices.
+      seconds: rollout duration (``random`` places patches along the path
+        travelled in that time); default ``DEFAULT_SECONDS``.
+      noise_scale: presets: multiplies the default sensor noise levels.
+      ranges: ``random`` only: the distribution.
+
+    Returns:
+      RolloutParams with a leading axis of size B.
+    """
+    if scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {scenario!r}; expected one of {list(SCENARIOS)}")
+    seconds = DEFAULT_SECONDS[scenario] if seconds is None else float(seconds)
+    keys = rollout_keys(seed, indices)
+    ctrl = controller.default_params()
+    n = len(indices)
+    bcast = lambda tree: jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), tree)  # noqa: E731
+    if scenario == "random":
+        g, t, noise, yaw0 = jax.vmap(lambda kk: _random_rollout(kk, ranges, seconds))(
+            jax.vmap(lambda kk: jax.random.fold_in(kk, 1))(keys)
+        )
+        xy0 = jnp.zeros((n, 2), jnp.float32)
+    else:
+        layout = _preset_layout(scenario)
+        g, t = bcast(layout.gait), bcast(layout.terrain)
+        noise = jax.vmap(
+            lambda kk: sensors.sample_noise(
+                jax.random.fold_in(kk, 1), sensors.NoiseLevels(), noise_scale
+            )
+        )(keys)
+        yaw0 = jnp.zeros(n, jnp.float32)
+        xy0 = jnp.zeros((n, 2), jnp.float32)
+    return simulate.RolloutParams(
+        gait=g,
+        ctrl=bcast(ctrl),
+        terrain=t,
+        noise=noise,
+        init_xy_w=xy0,
+        init_yaw=yaw0.astype(jnp.float32),
+    )
+
+
+def rollout_keys(seed: int, indices: np.ndarray) -> jax.Array:
+    """(B,) PRNG keys of rollouts ``indices``: ``fold_in(key(seed), i)``."""
+    root = jax.random.key(int(seed))
+    return jax.vmap(lambda i: jax.random.fold_in(root, i))(jnp.asarray(indices, jnp.uint32))
+
+
+def sim_keys(seed: int, indices: np.ndarray) -> jax.Array:
+    """(B,) keys for the per-step sensor noise of rollouts ``indices``."""
+    return jax.vmap(lambda kk: jax.random.fold_in(kk, 2))(rollout_keys(seed, indices))
+
+
+def uniform_ground(
+    gait_name: str, speed_mps: float, mu: float, n: int = 1
+) -> simulate.RolloutParams:
+    """Rollouts on uniform ground without ice or noise (walking tests)."""
+    p = simulate.RolloutParams(
+        gait=gait.default_params(gait_name, speed_mps),
+        ctrl=controller.default_params(),
+        terrain=terrain.uniform(mu),
+        noise=sensors.ideal(),
+        init_xy_w=jnp.zeros(2, jnp.float32),
+        init_yaw=jnp.float32(0.0),
+    )
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), p)
+
+
+__all__ = [
+    "DEFAULT_SECONDS",
+    "GROUND_MU",
+    "ICE_MU",
+    "PRESETS",
+    "SCENARIOS",
+    "RandomRanges",
+    "rollout_keys",
+    "rollout_params",
+    "sim_keys",
+    "uniform_ground",
+]
