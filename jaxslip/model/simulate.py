@@ -25,6 +25,7 @@ from jaxslip.model import controller, gait, hyq, kinematics, labels, sensors, te
 
 FALL_HEIGHT_M = 0.4
 FALL_ANGLE_RAD = 0.5
+INITIAL_PENETRATION_M = 5e-4
 
 
 class RolloutParams(NamedTuple):
@@ -128,7 +129,10 @@ def initial_qpos(init_xy_w: jax.Array, init_yaw: jax.Array) -> jax.Array:
     """Nominal standing pose, feet touching the ground, at a position and heading."""
     half = 0.5 * init_yaw
     quat = jnp.array([jnp.cos(half), 0.0, 0.0, jnp.sin(half)])
-    base = jnp.concatenate([init_xy_w, jnp.array([hyq.nominal_base_height()])])
+    # feet 0.5 mm into the ground: in contact in float32 too (a foot exactly at
+    # dist 0 rounds to either side), too little to kick the legs out
+    z = hyq.nominal_base_height() - INITIAL_PENETRATION_M
+    base = jnp.concatenate([init_xy_w, jnp.array([z])])
     return jnp.concatenate([base, quat, jnp.asarray(hyq.Q_NOMINAL, jnp.float32)])
 
 
@@ -349,7 +353,7 @@ def simulate_batch(
         np.isfinite(out["q"]), axis=-1
     )
     out["valid"] = np.all(upright & finite, axis=1)
-    out["t"] = (np.arange(n_steps) * float(mx.opt.timestep)).astype(np.float64)
+    out["t"] = np.arange(n_steps) * hyq.TIMESTEP_S
     return out
 
 

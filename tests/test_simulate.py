@@ -1,0 +1,245 @@
+"""MJX simulation: walking, labels on the thesis layouts, invalid rollouts, oracles.
+
+One MJX compile is shared by the whole module (fixed batch 4, fixed chunk):
+every simulation here uses ``BATCH`` rollouts and ``CHUNK`` steps per call.
+"""
+
+import _csim
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from jaxslip import data as dataset
+from jaxslip.model import controller, gait, hyq, scenarios, sensors, simulate, terrain
+
+BATCH = 4
+CHUNK = 250
+SECONDS = 6.0
+N_STEPS = int(SECONDS * 1000)
+START = 600  # steps of the start transient (stand 0.5 s) left out of label checks
+
+
+def _stack(*params):
+    return jax.tree.map(lambda *x: jnp.stack(x), *params)
+
+
+@pytest.fixture(scope="module")
+def mx():
+    return simulate.make_model()
+
+
+@pytest.fixture(scope="module")
+def batch_run(mx):
+    """Four rollouts: crawl-one, trot-multi, trot on uniform ground, and a collapse."""
+    crawl_one = _csim.unbatch(scenarios.rollout_params("crawl-one", 0, np.array([0])))
+    trot_multi = _csim.unbatch(scenarios.rollout_params("trot-multi", 0, np.array([0])))
+    trot_flat = _csim.unbatch(scenarios.uniform_ground("trot", 0.3, 0.9))
+    limp = trot_flat._replace(
+        ctrl=trot_flat.ctrl._replace(
+            kp_joint=jnp.float32(0.0),
+            kd_joint=jnp.float32(0.5),
+            mass_kg=jnp.float32(0.0),
+            kp_height=jnp.float32(0.0),
+            kd_height=jnp.float32(0.0),
+            kp_attitude=jnp.float32(0.0),
+            kd_angvel=jnp.float32(0.0),
+        )
+    )
+    params = _stack(crawl_one, trot_multi, trot_flat, limp)
+    keys = scenarios.sim_keys(0, np.arange(BATCH))
+    out = simulate.simulate_batch(mx, params, keys, N_STEPS, chunk_steps=CHUNK)
+    return params, out
+
+
+def test_record_shapes_and_time(batch_run):
+    _, out = batch_run
+    assert out["t"].shape == (N_STEPS,)
+    np.testing.assert_allclose(np.diff(out["t"]), 1e-3, rtol=1e-9)
+    assert out["q"].shape == (BATCH, N_STEPS, 12)
+    assert out["foot_vel_w"].shape == (BATCH, N_STEPS, 4, 3)
+    assert out["slip_label"].dtype == bool and out["valid"].shape == (BATCH,)
+
+
+def test_walks_and_collapse_is_marked_invalid(batch_run):
+    _, out = batch_run
+    assert out["valid"].tolist() == [True, True, True, False]
+    for b in range(3):
+        assert out["base_pos_w"][b, :, 2].min() > 0.5
+    # trot at 0.3 m/s after 0.5 s standing and a 1 s ramp: >= 80 % of 1.35 m
+    assert out["base_pos_w"][2, -1, 0] > 0.8 * 0.3 * (SECONDS - 0.5 - 0.5)
+    # the collapsed robot's trunk sinks (only the feet collide)
+    assert out["base_pos_w"][3, -1, 2] < simulate.FALL_HEIGHT_M
+
+
+def test_crawl_one_slips_on_lf_only(batch_run):
+    _, out = batch_run
+    slip = out["slip_label"][0, START:]
+    per_leg = slip.sum(0)
+    assert per_leg[0] > 100, per_leg  # LF slides on the ice for >= 0.1 s
+    assert per_leg[0] >= 0.95 * per_leg.sum(), per_leg
+    on_ice = out["foot_mu"][0, START:, 0] < 0.2
+    assert slip[:, 0][~on_ice].sum() <= 0.05 * per_leg[0]
+
+
+def test_trot_multi_slips_on_front_legs(batch_run):
+    _, out = batch_run
+    slip = out["slip_label"][1, START:]
+    per_leg = slip.sum(0)
+    assert per_leg[0] > 50 and per_leg[1] > 50, per_leg
+    assert per_leg[:2].sum() >= 0.8 * per_leg.sum(), per_leg
+    # the hind legs never reach the slab
+    assert np.all(out["foot_mu"][1, :, 2:] > 0.5)
+
+
+def test_uniform_ground_trot_has_few_slip_labels(batch_run):
+    _, out = batch_run
+    frac = out["slip_label"][2, START:].mean(0)
+    # short touchdown scuffs remain (see README "Known limitations")
+    assert np.all(frac < 0.05), frac
+    contact = out["contact_true"][2, START:].mean(0)
+    assert np.all((contact > 0.4) & (contact < 0.9)), contact
+
+
+def test_contact_slots_map_to_feet(mx):
+    """The foot -> MJX contact-slot map used by the simulator matches a real step."""
+    from mujoco import mjx
+
+    model = hyq.hyq_model()
+    d = mujoco.MjData(model)
+    d.qpos[:] = np.asarray(simulate.initial_qpos(jnp.zeros(2), jnp.float32(0.0)))
+    mujoco.mj_forward(model, d)
+    geom = np.asarray(mjx.forward(mx, mjx.put_data(model, d))._impl.contact.geom)
+    ids = simulate._ids()
+    ground = model.geom("ground").id
+    for leg in range(4):
+        assert set(geom[ids.contact_of_foot[leg]]) == {ground, ids.foot_geoms[leg]}
+
+
+def test_friction_is_the_patch_mu(mx):
+    """A foot on a patch gets the patch's mu in the solver's contact (priority)."""
+    from mujoco import mjx
+
+    model = hyq.hyq_model()
+    d = mujoco.MjData(model)
+    d.qpos[:] = np.asarray(simulate.initial_qpos(jnp.zeros(2), jnp.float32(0.0)))
+    mujoco.mj_forward(model, d)
+    ids = simulate._ids()
+    mus = jnp.array([0.08, 1.1, 0.6, 0.03])
+    mx2 = mx.replace(geom_friction=mx.geom_friction.at[ids.foot_geoms, 0].set(mus))
+    con = mjx.forward(mx2, mjx.put_data(model, d))._impl.contact
+    np.testing.assert_allclose(np.asarray(con.friction)[ids.contact_of_foot, 0], mus, rtol=1e-6)
+    t = terrain.with_patches(1.0, [((0.0, 0.0), (1.0, 1.0), 0.08), ((0.5, 0.5), (2.0, 2.0), 0.05)])
+    np.testing.assert_allclose(
+        np.asarray(terrain.friction_at(t, jnp.array([[0.2, 0.2], [0.7, 0.7], [1.5, 1.5], [3, 3]]))),
+        [0.08, 0.05, 0.05, 1.0],
+        rtol=1e-6,
+    )
+
+
+def test_mjx_matches_c_mujoco_first_100ms(mx):
+    """Same initial state and torques: MJX (float32) and C MuJoCo agree for 100 ms."""
+    params = scenarios.uniform_ground("trot", 0.3, 0.9, n=BATCH)
+    keys = scenarios.sim_keys(1, np.arange(BATCH))
+    n = 2 * CHUNK  # 0.5 s; compare the first 100 ms
+    out = simulate.simulate_batch(mx, params, keys, n, chunk_steps=CHUNK)
+    model = hyq.hyq_model()
+    d = mujoco.MjData(model)
+    d.qpos[:] = np.asarray(simulate.initial_qpos(jnp.zeros(2), jnp.float32(0.0)))
+    feet = [model.geom(g).id for g in hyq.FOOT_GEOMS]
+    errs = []
+    for k in range(100):
+        model.geom_friction[feet, 0] = out["foot_mu"][0, k]
+        q_mjx = np.concatenate([out["base_pos_w"][0, k], out["base_quat_w"][0, k], out["q"][0, k]])
+        errs.append(np.abs(q_mjx - d.qpos).max())
+        d.ctrl[:] = out["tau"][0, k]  # ideal sensors: measured = applied torque
+        mujoco.mj_step(model, d)
+    errs = np.asarray(errs)
+    assert errs[:10].max() < 1e-5, errs[:10]
+    assert errs.max() < 1e-3, errs.max()
+
+
+@pytest.mark.slow
+def test_label_statistics_match_c_mujoco_closed_loop(batch_run):
+    """crawl-one closed-loop in C MuJoCo gives the same label statistics as MJX."""
+    params, out = batch_run
+    c = _csim.closed_loop(_csim.unbatch(params, 0), N_STEPS)
+    contact_c = c["contact_force_n"] > 10.0
+    slip_c = contact_c & (np.linalg.norm(c["foot_vel_w"][..., :2], axis=-1) > 0.05)
+    contact_m = out["contact_true"][0]
+    slip_m = out["slip_label"][0]
+    print("contact C", contact_c[START:].mean(0), "MJX", contact_m[START:].mean(0))
+    print("slip C", slip_c[START:].mean(0), "MJX", slip_m[START:].mean(0))
+    np.testing.assert_allclose(contact_c[START:].mean(0), contact_m[START:].mean(0), atol=0.03)
+    lf_c, lf_m = slip_c[START:, 0].mean(), slip_m[START:, 0].mean()
+    assert abs(lf_c - lf_m) < 0.3 * max(lf_c, lf_m), (lf_c, lf_m)
+    assert slip_c[START:, 1:].sum() <= 0.05 * slip_c[START:].sum()
+
+
+@pytest.mark.slow
+def test_foot_friction_equals_real_tiled_patches():
+    """Per-foot friction on one plane == C MuJoCo with real flush tiles (pull test).
+
+    The robot stands with LF on an ice tile; a lateral push slides LF. Contact
+    forces and foot motion agree between the simulator's mechanism (plane, foot
+    friction from the patch map) and a model whose ground is tiled boxes.
+    """
+    lf = np.asarray(gait._nominal_feet_b())[0]
+    i, j = _csim.tile_index(lf[0], lf[1])
+    lo = (-4.0 + i * 0.25, -4.0 + j * 0.25)
+    t = terrain.with_patches(1.0, [(lo, (lo[0] + 0.25, lo[1] + 0.25), 0.08)])
+    params = simulate.RolloutParams(
+        gait=gait.default_params("crawl", 0.0),
+        ctrl=controller.default_params(),
+        terrain=t,
+        noise=sensors.ideal(),
+        init_xy_w=jnp.zeros(2, jnp.float32),
+        init_yaw=jnp.float32(0.0),
+    )
+    n = 400
+    push = (100, 300, np.array([0.0, 120.0, 0.0]))
+    plane = _csim.closed_loop(params, n, push=push)
+    tiled = _csim.closed_loop(
+        params, n, model=_csim.tiled_model(1.0, {(i, j)}), set_foot_friction=False, push=push
+    )
+    assert np.all(plane["foot_mu"][:, 0] == np.float32(0.08))
+    np.testing.assert_allclose(plane["contact_force_n"], tiled["contact_force_n"], atol=5.0)
+    np.testing.assert_allclose(plane["qpos"], tiled["qpos"], atol=2e-3)
+    lf_speed = np.linalg.norm(plane["foot_vel_w"][:, 0, :2], axis=-1)
+    assert lf_speed[150:300].max() > 0.05  # LF really slides on the ice tile
+    assert np.linalg.norm(plane["foot_vel_w"][150:300, 1:, :2], axis=-1).max() < 0.05
+
+
+def test_dataset_same_seed_same_arrays_and_resume(tmp_path, mx):
+    """generate_dataset: deterministic, padded last batch, resumes after interruption."""
+    kw = dict(scenario="random", rollouts=5, seconds=0.5, seed=3, batch=BATCH, chunk_steps=CHUNK)
+    a = simulate.generate_dataset(tmp_path / "a", **kw)
+    assert a["complete"] and a["counts"]["rollouts"] == 5 and len(a["chunks"]) == 2
+    first = dataset.load_rollouts(tmp_path / "a")
+    assert first["q"].shape == (5, 500, 12)
+    np.testing.assert_array_equal(first["rollout_index"], np.arange(5))
+    # interrupt: drop the second chunk and mark the run incomplete, then resume
+    (tmp_path / "a" / dataset.chunk_name(1)).unlink()
+    simulate.generate_dataset(tmp_path / "a", **kw)
+    again = dataset.load_rollouts(tmp_path / "a")
+    for k in first:
+        np.testing.assert_array_equal(first[k], again[k], err_msg=k)
+    # rollout i depends only on (seed, i), not on the other rollouts in its batch
+    simulate.generate_dataset(tmp_path / "b", **{**kw, "rollouts": 3})
+    fewer = dataset.load_rollouts(tmp_path / "b")
+    for k in ("q", "slip_label", "foot_mu", "tau"):
+        np.testing.assert_array_equal(fewer[k], first[k][:3], err_msg=k)
+    manifest = dataset.load_manifest(tmp_path / "a")
+    assert manifest["labels"]["v_slip"] == 0.05 and manifest["seed"] == 3
+    assert "jax" in manifest["versions"] and manifest["device"]["backend"] == "cpu"
+    assert not list((tmp_path / "a").glob("*.tmp"))
+
+
+def test_dataset_refuses_other_run_in_same_dir(tmp_path, mx):
+    from jaxslip.errors import InputError
+
+    kw = dict(scenario="random", rollouts=1, seconds=0.25, seed=0, batch=BATCH, chunk_steps=CHUNK)
+    simulate.generate_dataset(tmp_path, **kw)
+    with pytest.raises(InputError, match="different dataset"):
+        simulate.generate_dataset(tmp_path, **{**kw, "seed": 1})
