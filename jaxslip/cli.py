@@ -68,6 +68,79 @@ def _build_parser() -> argparse.ArgumentParser:
         "--joint-states-des-topic", default="/joint_states_des", help="ROS bags: desired"
     )
     p.set_defaults(func=_cmd_detect)
+
+    # tune (issue 5): optax tuning of the soft detector against slip labels -> config.
+    p = sub.add_parser(
+        "tune",
+        help="tune the thesis detector on a dataset and export a config",
+        description="Tunes m, p, ε_p and the low-pass cut-off of the thesis detector (soft "
+        "form, optax) against the dataset's slip labels on training rollouts, with early "
+        "stopping on the validation F1 of the hard detector; exports the SPEC §10 config "
+        "with ε_v calibrated on the training rollouts.",
+    )
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset (jaxslip simulate)")
+    p.add_argument("--out", required=True, metavar="TUNED.json", help="config to write")
+    p.add_argument("--report", metavar="DIR", help="also write report (figures, comparisons)")
+    p.add_argument("--steps", type=_positive_int, default=200, help="maximum optimiser steps")
+    p.add_argument("--lr", type=_positive_float, default=0.05, help="Adam learning rate")
+    p.add_argument("--loss", choices=("soft_f1", "weighted_ce"), default="soft_f1")
+    p.add_argument("--batch-rollouts", type=_positive_int, default=8, help="rollouts per step")
+    p.add_argument("--eval-every", type=_positive_int, default=10, help="steps between checks")
+    p.add_argument("--patience", type=_positive_int, default=6, help="checks without gain")
+    p.add_argument("--seed", type=int, default=0, help="tuner seed (minibatches)")
+    p.add_argument("--split-seed", type=int, default=0, help="train/validation split seed")
+    p.add_argument("--val-fraction", type=float, default=0.25, help="validation share")
+    p.add_argument(
+        "--contact",
+        choices=("estimated", "true", "planned"),
+        default="estimated",
+        help="detector contact input (default: estimated from torques, SPEC §3)",
+    )
+    p.add_argument("--contact-f-min", type=_positive_float, default=50.0, help="F_min [N]")
+    p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
+    p.set_defaults(func=_cmd_tune)
+
+    # evaluate (issue 5): SPEC §9 metrics of a config on a dataset.
+    p = sub.add_parser(
+        "evaluate",
+        help="metrics of a detector config on a dataset",
+        description="Runs the hard detector of a config on a dataset's valid rollouts and "
+        "writes SPEC §9 metrics (pooled and per leg) as JSON.",
+    )
+    p.add_argument("--config", required=True, metavar="C.json", help="detector config")
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset")
+    p.add_argument("--json", required=True, metavar="OUT.json", help="metrics to write")
+    p.add_argument("--eps-v-mode", choices=("config", "percentile"), default="config")
+    p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
+    p.set_defaults(func=_cmd_evaluate)
+
+    # sweep (issue 5): hard detector over a parameter grid and scenario factors.
+    p = sub.add_parser(
+        "sweep",
+        help="evaluate the detector over a parameter grid and scenario factors",
+        description="Evaluates the hard detector at every point of a grid over m, p, ε_p, "
+        "cut-off (vmapped blocks) on a dataset, pooled and per factor bin (gait, speed, "
+        "ice μ); writes OUT/results.csv and heatmaps. Resumable: rerun the same command.",
+    )
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
+    p.add_argument("--config", metavar="C.json", help="fixed parameters (default: thesis)")
+    p.add_argument("--margin", type=_float_list, help="m values, e.g. 0.1,0.3,1")
+    p.add_argument("--percentile", type=_float_list, help="p values")
+    p.add_argument("--eps-p", type=_float_list, help="ε_p values [m]")
+    p.add_argument("--cutoff", type=_float_list, help="cut-off values [Hz]")
+    p.add_argument(
+        "--factors",
+        type=lambda s: tuple(x for x in s.split(",") if x),
+        default=(),
+        help="comma list of gait,speed,ice_mu",
+    )
+    p.add_argument(
+        "--eps-v-mode", choices=("calibrated", "percentile", "config"), default="calibrated"
+    )
+    p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
+    p.add_argument("--block", type=_positive_int, default=8, help="grid points per vmap block")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 
@@ -176,6 +249,102 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         f"{leg} {int(n)}" for leg, n in zip(logs.LEGS, result["slip"].sum(0), strict=True)
     )
     print(f"{args.log}: {n_t} samples; flagged samples per leg: {flagged}; wrote {args.out}")
+    return 0
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected numbers separated by commas, got {text!r}"
+        ) from None
+    if not values or not all(v == v and abs(v) != float("inf") for v in values):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
+    return values
+
+
+def _cmd_tune(args: argparse.Namespace) -> int:
+    """``jaxslip tune``: tunes on a dataset, writes the config (and the report)."""
+    from tqdm import tqdm
+
+    from jaxslip.tune import pipeline, tuner
+
+    try:
+        config = tuner.TunerConfig(
+            steps=args.steps, learning_rate=args.lr, loss=args.loss, eval_every=args.eval_every,
+            patience=args.patience, batch_rollouts=args.batch_rollouts, seed=args.seed,
+        )  # fmt: skip
+    except ValueError as err:
+        raise InputError("jaxslip tune", None, str(err)) from None
+    with tqdm(total=args.steps, unit="step", desc="tune") as bar:
+
+        def on_step(info):
+            bar.update(info["step"] - bar.n)
+            post = {"loss": f"{info['loss']:.4f}", "T": f"{info['temperature']:.3g}"}
+            if "best_val_f1" in info:
+                post["val_F1"] = f"{info['best_val_f1']:.3f}"
+            bar.set_postfix(post)
+
+        summary = pipeline.tune_dataset(
+            args.data, args.out, args.report, config, args.contact, args.contact_f_min,
+            args.val_fraction, args.split_seed, grid=None if args.no_grid else
+            pipeline.report.DEFAULT_GRID, on_step=on_step,
+            on_stage=lambda s: bar.set_description(s),
+        )  # fmt: skip
+    m = summary["tuned"]
+    print(f"{summary['split']}")
+    print(
+        f"tuned: m {m['margin_m']:.4g}, p {m['eps_v_percentile']:.4g}, eps_p {m['eps_p']:.4g} m, "
+        f"cut-off {m['lowpass_cutoff_hz']:.4g} Hz, eps_v {[round(e, 4) for e in m['eps_v']]}"
+    )
+    if "comparison" in summary:
+        for name, r in summary["comparison"]["methods"].items():
+            print(f"  {name}: F1 {r['f1'] or 0:.3f}, event recall {r['event_recall'] or 0:.3f}")
+    print(f"wrote {args.out}" + (f" and report in {args.report}" if args.report else ""))
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    """``jaxslip evaluate``: metrics of a config on a dataset, as JSON."""
+    import pathlib
+
+    from jaxslip import data
+    from jaxslip.tune import pipeline
+
+    _writable(args.json, "--json")
+    out = pipeline.evaluate_dataset(args.config, args.data, args.eps_v_mode, args.contact)
+    data.write_json(pathlib.Path(args.json), out)
+    print(
+        f"{args.data}: {out['n_rollouts']} valid rollouts ({out['n_invalid']} invalid skipped): "
+        f"F1 {out['f1'] or 0:.3f}, event recall {out['event_recall'] or 0:.3f}; wrote {args.json}"
+    )
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """``jaxslip sweep``: resumable grid/factor sweep -> results.csv + heatmaps."""
+    from tqdm import tqdm
+
+    from jaxslip.tune import pipeline
+
+    grid = {
+        "margin_m": args.margin,
+        "eps_v_percentile": args.percentile,
+        "eps_p": args.eps_p,
+        "lowpass_cutoff_hz": args.cutoff,
+    }
+    with tqdm(unit="block", desc="sweep") as bar:
+
+        def on_block(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+
+        path = pipeline.sweep_dataset(
+            args.data, args.out, grid, args.factors, args.eps_v_mode, args.config, args.contact,
+            args.block, on_block,
+        )  # fmt: skip
+    print(f"wrote {path}")
     return 0
 
 

@@ -1,0 +1,200 @@
+"""Datasets (``jaxslip.data``) → tuning batches, train/validation splits, scenario factors.
+
+Only valid rollouts (not fallen, not diverged) are used; the invalid ones are
+counted so that reports can say how many were dropped.
+"""
+
+import os
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+from jaxslip import data
+from jaxslip.errors import InputError
+from jaxslip.tune.loss import Batch
+
+CONTACT_SOURCES = ("estimated", "true", "planned")
+FOOT_KEYS = ("foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")
+DEFAULT_CONTACT_F_MIN = 50.0  # [N], SPEC §10 example value
+_CONTACT_KEYS = {
+    "estimated": ("q", "qd", "tau", "gravity_b"),
+    "true": (),
+    "planned": ("stance_planned",),
+}
+
+
+class Loaded(NamedTuple):
+    """A dataset ready for tuning or evaluation.
+
+    Attributes:
+      batch: the valid rollouts as a ``Batch`` of numpy arrays.
+      rollout_index: (N,) dataset indices of the valid rollouts.
+      n_invalid: number of invalid rollouts dropped.
+      manifest: the dataset's manifest.
+      contact_source: how ``batch.contact`` was obtained.
+      factors: per-rollout scenario factors (``rollout_factors``).
+      extra: the ``extra_keys`` arrays of the valid rollouts.
+    """
+
+    batch: Batch
+    rollout_index: np.ndarray
+    n_invalid: int
+    manifest: dict
+    contact_source: str
+    factors: dict
+    extra: dict
+
+
+def _check(arrays: dict, source: str, n: int, t_len: int) -> None:
+    shapes = {k: (n, t_len, 4, 3) for k in FOOT_KEYS + ("foot_vel_w",)}
+    shapes.update({k: (n, t_len, 4) for k in ("contact_true", "slip_label", "foot_mu")})
+    shapes.update({"q": (n, t_len, 12), "qd": (n, t_len, 12), "tau": (n, t_len, 12)})
+    shapes.update({"gravity_b": (n, t_len, 3), "stance_planned": (n, t_len, 4)})
+    for key, shape in shapes.items():
+        if key in arrays and arrays[key].shape != shape:
+            raise InputError(source, key, f"must have shape {shape}, got {arrays[key].shape}")
+    for key in FOOT_KEYS + ("q", "qd", "tau", "gravity_b", "foot_mu"):
+        if key in arrays and not np.all(np.isfinite(arrays[key][arrays["valid"]])):
+            raise InputError(source, key, "NaN or inf in a valid rollout")
+
+
+def estimate_contact(q, qd, tau, gravity_b, f_min: float, chunk: int = 4) -> np.ndarray:
+    """Contact α from joint torques (SPEC §3) via ``jaxslip.model.contact``, chunked over rollouts.
+
+    Args:
+      q: (N, T, 12) joint angles [rad].
+      qd: (N, T, 12) joint velocities [rad/s].
+      tau: (N, T, 12) joint torques [Nm].
+      gravity_b: (N, T, 3) gravity direction in B.
+      f_min: F_min [N].
+      chunk: rollouts per call.
+
+    Returns:
+      (N, T, 4) bool.
+    """
+    from jaxslip.model import contact as contact_model
+
+    fn = jax.jit(contact_model.estimate_contact, static_argnames=("f_min",))
+    out = []
+    for i in range(0, q.shape[0], chunk):
+        s = slice(i, i + chunk)
+        out.append(np.asarray(fn(q[s], qd[s], tau[s], gravity_b[s], f_min=float(f_min))[1]))
+    return np.concatenate(out, axis=0) if out else np.zeros(q.shape[:2] + (4,), bool)
+
+
+def rollout_factors(arrays: dict) -> dict[str, np.ndarray]:
+    """Scenario factors of each rollout, derived from its arrays.
+
+    * ``gait``: "trot" if the mean number of planned stance legs is below 3, else "crawl";
+    * ``speed_mps``: mean horizontal trunk speed in W [m/s];
+    * ``ice_mu``: lowest friction coefficient under a foot in true contact
+      (the ground's when the robot never touched ice);
+    * ``ice_fraction``: fraction of stance samples on μ < 0.3;
+    * ``slip_fraction``: fraction of stance samples labelled slipping.
+
+    Args:
+      arrays: dict with (N, T, ...) ``stance_planned``, ``base_vel_w``,
+        ``foot_mu``, ``contact_true``, ``slip_label``.
+
+    Returns:
+      dict of (N,) arrays.
+    """
+    stance = arrays["contact_true"].astype(bool)
+    n_stance = np.maximum(stance.sum(axis=(1, 2)), 1)
+    mu = np.where(stance, arrays["foot_mu"], np.inf)
+    legs = arrays["stance_planned"].sum(-1).mean(-1)
+    return {
+        "gait": np.where(legs < 3.0, "trot", "crawl"),
+        "speed_mps": np.linalg.norm(arrays["base_vel_w"][..., :2], axis=-1).mean(-1),
+        "ice_mu": np.where(np.isfinite(mu.min(axis=(1, 2))), mu.min(axis=(1, 2)), np.nan),
+        "ice_fraction": ((arrays["foot_mu"] < 0.3) & stance).sum(axis=(1, 2)) / n_stance,
+        "slip_fraction": (arrays["slip_label"] & stance).sum(axis=(1, 2)) / n_stance,
+    }
+
+
+def load(
+    directory: str | os.PathLike,
+    contact_source: str = "estimated",
+    contact_f_min: float = DEFAULT_CONTACT_F_MIN,
+    extra_keys: tuple[str, ...] = (),
+) -> Loaded:
+    """Loads a dataset's valid rollouts as a tuning ``Batch``.
+
+    Args:
+      directory: dataset directory (``jaxslip simulate --out``).
+      contact_source: the detector's contact input: ``"estimated"`` from
+        torques (SPEC §3, the default: what a robot has), ``"true"``
+        (simulator contact) or ``"planned"`` (the gait's stance phase).
+      contact_f_min: F_min [N] for the estimate.
+      extra_keys: further arrays to load (returned in ``Loaded.extra``).
+
+    Returns:
+      ``Loaded``.
+
+    Raises:
+      InputError: not a dataset, a missing or malformed array (naming the
+        file and field), no valid rollout.
+    """
+    if contact_source not in CONTACT_SOURCES:
+        raise InputError("--contact", None, f"must be one of {CONTACT_SOURCES}")
+    directory = os.fspath(directory)
+    manifest = data.load_manifest(directory)
+    keys = list(FOOT_KEYS) + ["contact_true", "slip_label", "foot_mu", "stance_planned"]
+    keys += ["base_vel_w"] + list(_CONTACT_KEYS[contact_source]) + list(extra_keys)
+    arrays = data.load_rollouts(directory, sorted(set(keys)))
+    source = os.path.join(directory, "chunk_*.npz")
+    t = np.asarray(arrays["t"], np.float64)
+    valid = np.asarray(arrays["valid"], bool)
+    n = valid.shape[0]
+    if t.ndim != 1 or t.shape[0] < 2 or not np.all(np.diff(t) > 0):
+        raise InputError(source, "t", "must be (T,) strictly increasing with T >= 2")
+    _check(arrays, source, n, t.shape[0])
+    if not valid.any():
+        raise InputError(source, "valid", f"no valid rollout among {n}")
+    arrays = {k: (v if k == "t" else v[valid]) for k, v in arrays.items()}
+    if contact_source == "estimated":
+        contact = estimate_contact(
+            arrays["q"], arrays["qd"], arrays["tau"], arrays["gravity_b"], contact_f_min
+        )
+    elif contact_source == "true":
+        contact = arrays["contact_true"].astype(bool)
+    else:
+        contact = arrays["stance_planned"].astype(bool)
+    batch = Batch(
+        t=t,
+        **{k: np.asarray(arrays[k], np.float32) for k in FOOT_KEYS},
+        contact=contact,
+        stance=arrays["contact_true"].astype(bool),
+        label=arrays["slip_label"].astype(bool),
+    )
+    return Loaded(
+        batch=batch,
+        rollout_index=np.asarray(arrays["rollout_index"]),
+        n_invalid=int(n - valid.sum()),
+        manifest=manifest,
+        contact_source=contact_source,
+        factors=rollout_factors(arrays),
+        extra={k: arrays[k] for k in extra_keys},
+    )
+
+
+def split_rollouts(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Random train/validation split by rollout, reproducible from ``seed``.
+
+    Args:
+      n: number of rollouts (>= 2).
+      val_fraction: share of rollouts for validation, in (0, 1); at least one
+        rollout goes to each side.
+      seed: split seed.
+
+    Returns:
+      (train_index, val_index), sorted int arrays.
+    """
+    if n < 2:
+        raise InputError("--data", "valid", f"need at least 2 valid rollouts to split, got {n}")
+    if not 0.0 < val_fraction < 1.0:
+        raise InputError("--val-fraction", None, f"must be in (0, 1), got {val_fraction}")
+    perm = np.asarray(jax.random.permutation(jax.random.key(seed), n))
+    n_val = int(np.clip(round(val_fraction * n), 1, n - 1))
+    return np.sort(perm[n_val:]), np.sort(perm[:n_val])

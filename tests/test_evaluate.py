@@ -1,0 +1,95 @@
+import json
+
+import numpy as np
+import pytest
+from _tune_data import write_dataset
+
+from jaxslip import cli
+from jaxslip.tune import evaluate, loss
+
+DT = 0.001
+
+
+def hand_batch():
+    """One rollout, 6 s, all legs in stance; LF slips in [1000, 1100) and [3000, 3050)."""
+    n = 6000
+    t = np.arange(n) * DT
+    z = np.zeros((1, n, 4, 3), np.float32)
+    stance = np.ones((1, n, 4), bool)
+    label = np.zeros((1, n, 4), bool)
+    label[0, 1000:1100, 0] = True
+    label[0, 3000:3050, 0] = True
+    return loss.Batch(t, z, z, z, z, stance, stance, label)
+
+
+def test_metrics_on_hand_made_flags():
+    b = hand_batch()
+    flags = np.zeros(b.label.shape, bool)
+    flags[0, 1004:1100, 0] = True  # first event: detected 4 ms late, 96 of 100 samples
+    flags[0, 5000:5010, 1] = True  # a false alarm on RF (10 samples) outside any event
+    flags[0, 5500:5510, 1] = True  # and another
+    m = evaluate.flag_metrics(flags, b)
+    tp, fp, fn = 96, 20, 4 + 50
+    assert (m["tp"], m["fp"], m["fn"]) == (tp, fp, fn)
+    assert m["precision"] == pytest.approx(tp / (tp + fp))
+    assert m["recall"] == pytest.approx(tp / (tp + fn))
+    assert m["f1"] == pytest.approx(2 * tp / (2 * tp + fp + fn))
+    assert m["event_recall"] == pytest.approx(0.5) and m["n_events"] == 2
+    assert m["latency_ms_median"] == pytest.approx(4.0) and m["latency_ms_p95"] == pytest.approx(
+        4.0
+    )
+    stance_min = (4 * 6000 - 150) * DT / 60.0  # stance outside events, all legs
+    assert m["false_alarms_per_min"] == pytest.approx(2 / stance_min, rel=1e-5)
+    lf, rf = m["per_leg"]["LF"], m["per_leg"]["RF"]
+    assert lf["precision"] == pytest.approx(1.0) and lf["false_alarms_per_min"] == 0.0
+    assert rf["precision"] == pytest.approx(0.0) and rf["recall"] is None  # no positives on RF
+    assert rf["false_alarms_per_min"] == pytest.approx(2 / (6000 * DT / 60.0), rel=1e-5)
+    assert set(m["per_leg"]) == {"LF", "RF", "LH", "RH"}
+
+
+def test_flag_high_before_event_is_not_a_detection():
+    b = hand_batch()
+    flags = np.zeros(b.label.shape, bool)
+    flags[0, 990:1100, 0] = True  # already high when the event starts: no rise inside it
+    m = evaluate.flag_metrics(flags, b)
+    assert m["event_recall"] == 0.0 and m["latency_ms_median"] is None
+
+
+def test_cli_evaluate_writes_spec_keys(tmp_path, capsys):
+    d = tmp_path / "data"
+    write_dataset(d, seed=4, rollouts=4, samples=800, invalid=(2,))
+    cfg = {
+        "schema_version": 1,
+        "margin_m": 0.3,
+        "eps_v": [0.8, 0.8, 0.8, 0.8],
+        "eps_v_percentile": 95.0,
+        "eps_p": 0.002,
+        "lowpass_cutoff_hz": 20.0,
+        "contact_f_min": 50.0,
+        "provenance": {},
+    }
+    (tmp_path / "c.json").write_text(json.dumps(cfg))
+    out = tmp_path / "m.json"
+    args = [
+        "evaluate",
+        "--config",
+        str(tmp_path / "c.json"),
+        "--data",
+        str(d),
+        "--json",
+        str(out),
+        "--contact",
+        "true",
+    ]
+    assert cli.main(args) == 0
+    m = json.loads(out.read_text())
+    for key in evaluate.METRIC_KEYS:
+        assert key in m and all(key in m["per_leg"][leg] for leg in evaluate.LEGS)
+    assert m["n_rollouts"] == 3 and m["n_invalid"] == 1
+    assert m["tp"] > 0
+    assert cli.main(args[:-2] + ["--eps-v-mode", "percentile", "--contact", "true"]) == 0
+    assert json.loads(out.read_text())["eps_v_mode"] == "percentile"
+    # bad config value -> exit 2 naming the field
+    (tmp_path / "c.json").write_text(json.dumps(cfg | {"margin_m": -1}))
+    assert cli.main(args) == 2
+    assert "margin_m" in capsys.readouterr().err
