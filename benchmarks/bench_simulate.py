@@ -79,6 +79,37 @@ def throughput(mx, batch, chunk, repeats, seed=0):
     )
 
 
+def bare_physics(mx, batch, chunk, repeats):
+    """Baseline in the same run: ``mjx.step`` alone (constant torques, no planner,
+    controller, friction lookup, sensors or recording) from the standing pose."""
+    from mujoco import mjx
+
+    from jaxslip.model import hyq, simulate
+
+    data = simulate._standing_data()
+    data = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), data)
+    ctrl = jnp.broadcast_to(jnp.asarray(hyq.Q_NOMINAL * 0.0, jnp.float32), (batch, 12))
+    data = data.replace(ctrl=ctrl)
+
+    @jax.jit
+    def run(d):
+        def body(d, _):
+            return jax.vmap(mjx.step, in_axes=(None, 0))(mx, d), None
+
+        return jax.lax.scan(body, d, None, length=chunk)[0]
+
+    t0 = time.perf_counter()
+    compiled = run.lower(data).compile()
+    compile_s = time.perf_counter() - t0
+    data = _sync(compiled(data))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        data = _sync(compiled(data))
+        times.append(time.perf_counter() - t0)
+    return {"batch": batch, "compile_s": compile_s, "steps_per_s": batch * chunk / min(times)}
+
+
 def c_rollout(host_rec, state, n_threads, n_rollouts):
     """C MuJoCo open-loop replay of the recorded torques from the recorded start states."""
     import mujoco
@@ -178,11 +209,12 @@ def walking(mx, n_per_gait, seconds, chunk, seed=1):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--batches", type=int, nargs="+", default=[16])
+    parser.add_argument("--batches", type=int, nargs="*", default=[16])
     parser.add_argument("--chunk", type=int, default=500)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--c-threads", type=int, default=os.cpu_count())
     parser.add_argument("--c-rollouts", type=int, default=256)
+    parser.add_argument("--bare", type=int, nargs="*", default=[], help="bare mjx.step batches")
     parser.add_argument("--walk", type=int, default=0, help="rollouts per gait (0: skip)")
     parser.add_argument("--walk-seconds", type=float, default=10.0)
     parser.add_argument("--out", default=None)
@@ -198,6 +230,11 @@ def main():
         "device": data.device_info(),
         "throughput": [],
     }
+    result["bare_physics"] = []
+    for b in args.bare:
+        r = bare_physics(mx, b, args.chunk, args.repeats)
+        result["bare_physics"].append(r)
+        print(json.dumps(r), flush=True)
     host = None
     for b in args.batches:
         r, h, _ = throughput(mx, b, args.chunk, args.repeats)

@@ -141,10 +141,12 @@ def _standing_data() -> mjx.Data:
     """MJX data of the nominal standing pose at the origin, after C ``mj_forward``."""
     model = hyq.hyq_model()
     data = mujoco.MjData(model)
+    # concrete values even when first called inside a jit trace (the result is
+    # cached; a cached tracer would leak into later traces)
     with jax.ensure_compile_time_eval():
         data.qpos[:] = np.asarray(initial_qpos(jnp.zeros(2), jnp.float32(0.0)))
-    mujoco.mj_forward(model, data)
-    return mjx.put_data(model, data)
+        mujoco.mj_forward(model, data)
+        return mjx.put_data(model, data)
 
 
 def init(mx: mjx.Model, params: RolloutParams, key: jax.Array) -> SimState:
