@@ -24,6 +24,22 @@ def _build_parser() -> argparse.ArgumentParser:
     sub.required = True
     # Commands register themselves below, one block each.
 
+    # demo (issue 6): the default job.
+    p = sub.add_parser(
+        "demo",
+        help="the default job: simulate, tune, export, evaluate, report",
+        description="Simulates a small randomised HyQ dataset in MJX, tunes the thesis "
+        "detector against the slip labels, exports OUT/tuned.json, evaluates it on held-out "
+        "rollouts and writes OUT/report.md with figures. Rerun to resume.",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--train-rollouts", type=_positive_int, default=24)
+    p.add_argument("--test-rollouts", type=_positive_int, default=8)
+    p.add_argument("--seconds", type=_positive_float, default=10.0, help="rollout length")
+    p.add_argument("--tune-steps", type=_positive_int, default=150)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_demo)
+
     # simulate (issue 3): batched MJX rollouts -> dataset.
     p = sub.add_parser(
         "simulate",
@@ -175,6 +191,48 @@ def _nonneg_float(text: str) -> float:
     if not value >= 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
     return value
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    """``jaxslip demo``: the default job, with progress."""
+    from tqdm import tqdm
+
+    from jaxslip import demo
+
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise InputError("--out", None, f"{args.out} exists and is not a directory")
+    settings = {
+        "train_rollouts": args.train_rollouts,
+        "test_rollouts": args.test_rollouts,
+        "seconds": args.seconds,
+        "tune_steps": args.tune_steps,
+        "seed": args.seed,
+    }
+    bar = None
+
+    def on_stage(text):
+        nonlocal bar
+        if bar is not None:
+            bar.close()
+        bar = tqdm(desc=text, unit="it", unit_scale=True)
+
+    def on_progress(done, total):
+        bar.total = total
+        bar.update(done - bar.n)
+
+    try:
+        summary = demo.run_demo(args.out, settings, on_stage, on_progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    tuned = summary["held_out"]["tuned"]
+    thesis = summary["held_out"]["thesis defaults"]
+    print(
+        f"held-out F1: tuned {tuned['f1'] or 0:.3f} vs thesis defaults {thesis['f1'] or 0:.3f}; "
+        f"event recall {tuned['event_recall'] or 0:.3f}"
+    )
+    print(f"wrote {args.out}/tuned.json and {args.out}/report.md")
+    return 0
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:

@@ -19,9 +19,9 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from jaxslip.model import controller, gait, hyq, kinematics, labels, sensors, terrain
+from jaxslip.model._mjx import mjx
 
 FALL_HEIGHT_M = 0.4
 FALL_ANGLE_RAD = 0.5

@@ -1,0 +1,263 @@
+"""The default job (``jaxslip demo``): simulate, tune, export, evaluate, report.
+
+On the shipped defaults it runs on a 2-core CPU in minutes:
+
+1. simulate a small ``random`` dataset for tuning (seed 0) and a held-out one
+   (seed 1) in MJX;
+2. tune the thesis detector against the slip labels (``jaxslip tune``), with
+   its report (loss and metric curves, precision-recall curve, comparison with
+   the thesis defaults and the Focchi baseline) in ``OUT/tune_report``;
+3. export ``OUT/tuned.json`` (SPEC §10);
+4. evaluate tuned and thesis-default configs on the held-out rollouts;
+5. write ``OUT/report.md`` with the figures (PNG) and numbers.
+
+Each stage resumes: datasets already on disk are completed, not redone.
+"""
+
+import pathlib
+import time
+
+import numpy as np
+
+from jaxslip import data
+
+DEFAULTS = {
+    "train_rollouts": 24,
+    "test_rollouts": 8,
+    "seconds": 10.0,
+    "batch": 8,
+    "chunk_steps": 1000,
+    "tune_steps": 150,
+    "seed": 0,
+    "grid": "small",  # grid search in the tuning report: "small" or None
+}
+
+SMALL_GRID = {
+    "margin_m": (0.1, 0.3, 1.0),
+    "eps_v_percentile": (90.0, 95.0, 99.0),
+    "eps_p": (0.0, 0.005, 0.03),
+    "lowpass_cutoff_hz": (10.0, 40.0),
+}
+
+
+def _dataset_figure(d: dict) -> bytes:
+    """Overview of a dataset: slip labels per leg over time, friction under the feet."""
+    import io
+
+    from matplotlib.figure import Figure
+
+    legs = ("LF", "RF", "LH", "RH")
+    fig = Figure(figsize=(11, 6), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1)
+    valid = d["valid"]
+    slip = d["slip_label"][valid]
+    contact = d["contact_true"][valid]
+    frac = slip.sum((0, 1)) / np.maximum(contact.sum((0, 1)), 1)
+    on_ice = (d["foot_mu"][valid] < 0.2) & contact
+    ice_frac = (slip & on_ice).sum((0, 1)) / np.maximum(on_ice.sum((0, 1)), 1)
+    x = np.arange(4)
+    ax1.bar(x - 0.2, 100 * frac, 0.4, label="all stance samples")
+    ax1.bar(x + 0.2, 100 * ice_frac, 0.4, label="stance on ice (mu < 0.2)")
+    ax1.set_xticks(x, legs)
+    ax1.set_ylabel("slip-labelled [%]")
+    ax1.set_title(
+        f"{int(valid.sum())} valid / {valid.size} rollouts: share of stance samples labelled slip"
+    )
+    ax1.legend()
+    i = int(np.argmax(slip.sum((1, 2))))  # the rollout with the most slip
+    t = d["t"]
+    for leg in range(4):
+        ax2.fill_between(
+            t, leg, leg + 0.8 * contact[i, :, leg], color="tab:blue", alpha=0.3, lw=0,
+            label="contact" if leg == 0 else None,
+        )  # fmt: skip
+        ax2.fill_between(
+            t, leg, leg + 0.8 * slip[i, :, leg], color="tab:red", alpha=0.8, lw=0,
+            label="slip label" if leg == 0 else None,
+        )  # fmt: skip
+        ax2.plot(t, leg + 0.8 * np.minimum(d["foot_mu"][valid][i, :, leg], 1.0), "k", lw=0.6)
+    ax2.set_yticks(np.arange(4) + 0.4, legs)
+    ax2.set_xlabel("t [s]")
+    ax2.set_title(
+        "rollout with the most slip: contact, slip labels, friction under the foot (line)"
+    )
+    ax2.legend(loc="upper right")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    return buf.getvalue()
+
+
+def _detection_png(d: dict, config, index: int) -> bytes:
+    """Thesis-style detection figure (Fig. 5.2/5.3) of one held-out rollout."""
+    import io
+
+    from jaxslip.detect import plot, runtime
+    from jaxslip.model import contact as contact_mod
+
+    log = {k: d[k][index] for k in (
+        "foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")}  # fmt: skip
+    log["t"] = d["t"]
+    _, est = contact_mod.estimate_contact(
+        d["q"][index], d["qd"][index], d["tau"][index], d["gravity_b"][index], config.contact_f_min
+    )
+    log["contact"] = np.asarray(est)
+    result = runtime.detect_log(log, config, "config", source="held-out rollout")
+    result = {k: np.asarray(v) for k, v in result.items()}
+    fig = plot.detection_figure(d["t"], result, config.eps_p)
+    axes = fig.axes
+    truth = d["slip_label"][index]
+    for leg in range(4):
+        ax = axes[3 * leg + 2]
+        ax.plot(d["t"] - d["t"][0], 0.5 * truth[:, leg], color="tab:green", lw=0.8,
+                label="true slip (x0.5)")  # fmt: skip
+    axes[2].legend(loc="upper right", fontsize=7)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    return buf.getvalue()
+
+
+def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=None) -> dict:
+    """Runs the default job into ``out_dir``; returns a summary dict.
+
+    Args:
+      out_dir: output directory (created).
+      settings: overrides of ``DEFAULTS``.
+      on_stage: callback ``on_stage(text)`` as each stage starts.
+      on_progress: callback ``on_progress(done, total)`` during simulation and tuning.
+    """
+    from jaxslip.detect import runtime
+    from jaxslip.model import simulate
+    from jaxslip.tune import pipeline, tuner
+
+    s = {**DEFAULTS, **(settings or {})}
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stage = on_stage or (lambda _t: None)
+    times = {}
+    # one batch size for both datasets: one MJX compile
+    batch = min(s["batch"], max(s["train_rollouts"], s["test_rollouts"]))
+
+    def timed(name, fn):
+        stage(name)
+        t0 = time.perf_counter()
+        value = fn()
+        times[name] = time.perf_counter() - t0
+        return value
+
+    for name, n, seed in (
+        ("train", s["train_rollouts"], s["seed"]),
+        ("test", s["test_rollouts"], s["seed"] + 1),
+    ):
+        timed(
+            f"simulate {name} ({n} x {s['seconds']:g} s)",
+            lambda n=n, seed=seed, name=name: simulate.generate_dataset(
+                out / f"data_{name}", "random", n, s["seconds"], seed, batch=batch,
+                chunk_steps=s["chunk_steps"], on_progress=on_progress,
+            ),
+        )  # fmt: skip
+
+    def tune():
+        config = tuner.TunerConfig(steps=s["tune_steps"], seed=s["seed"])
+        on_step = None
+        if on_progress is not None:
+            on_step = lambda info: on_progress(info["step"], s["tune_steps"])  # noqa: E731
+        return pipeline.tune_dataset(
+            str(out / "data_train"), str(out / "tuned.json"), str(out / "tune_report"),
+            config, grid=SMALL_GRID if s["grid"] == "small" else None, on_step=on_step,
+        )  # fmt: skip
+
+    summary = timed("tune and export", tune)
+    tuned = runtime.load_config(out / "tuned.json")
+
+    def evaluate():
+        results = {}
+        for name, cfg, mode in (
+            ("tuned", tuned, "config"),
+            ("thesis defaults", _thesis_config(tuned), "percentile"),
+        ):
+            path = out / f"config_{name.replace(' ', '_')}.json"
+            runtime.save_config(cfg, path)
+            results[name] = pipeline.evaluate_dataset(str(path), str(out / "data_test"), mode)
+        return results
+
+    held_out = timed("evaluate on held-out rollouts", evaluate)
+    data.write_json(out / "evaluation.json", held_out)
+
+    stage("report")
+    test = data.load_rollouts(out / "data_test")
+    pngs = {"dataset.png": _dataset_figure(test)}
+    valid_idx = np.flatnonzero(test["valid"])
+    if valid_idx.size:
+        busiest = valid_idx[np.argmax(test["slip_label"][valid_idx].sum((1, 2)))]
+        pngs["detection_heldout.png"] = _detection_png(test, tuned, int(busiest))
+    for name, png in pngs.items():
+        data.atomic_write_bytes(out / name, lambda f, png=png: f.write(png))
+    report = _report_markdown(s, summary, held_out, times, test, list(pngs), out)
+    data.atomic_write_bytes(out / "report.md", lambda f: f.write(report.encode()))
+    return {"held_out": held_out, "times_s": times, "out": str(out)}
+
+
+def _thesis_config(tuned):
+    """Thesis defaults (crawl, sim: m 0.3, p 99 %, eps_p 0.03 m, 20 Hz filter).
+
+    Evaluated in the thesis's offline way (``eps_v_mode="percentile"``: eps_v
+    is each log's own p-th percentile), so the ``eps_v`` stored here is unused.
+    """
+    from jaxslip.detect import runtime
+
+    return runtime.Config(
+        margin_m=0.3,
+        eps_v=tuned.eps_v,
+        eps_v_percentile=99.0,
+        eps_p=0.03,
+        lowpass_cutoff_hz=20.0,
+        contact_f_min=tuned.contact_f_min,
+        provenance={"tool": "jaxslip demo", "what": "thesis defaults (crawl, sim)"},
+    )
+
+
+def _fmt(x):
+    return "–" if x is None else f"{x:.3f}"
+
+
+def _report_markdown(s, summary, held_out, times, test, pngs, out) -> str:
+    cols = ("f1", "precision", "recall", "event_recall", "latency_ms_median",
+            "latency_ms_p95", "false_alarms_per_min")  # fmt: skip
+    lines = [
+        "# jaxslip demo report",
+        "",
+        f"Simulated `random`: {s['train_rollouts']} tuning rollouts (seed {s['seed']}) and "
+        f"{s['test_rollouts']} held-out rollouts (seed {s['seed'] + 1}), {s['seconds']:g} s each; "
+        f"{int(test['valid'].sum())}/{test['valid'].size} held-out rollouts valid.",
+        "",
+        "## Held-out rollouts",
+        "",
+        "| config | " + " | ".join(cols) + " |",
+        "|---" * (len(cols) + 1) + "|",
+    ]
+    for name, m in held_out.items():
+        lines.append(f"| {name} | " + " | ".join(_fmt(m.get(c)) for c in cols) + " |")
+    lines += ["", "## Per leg (tuned, held-out)", "", "| leg | " + " | ".join(cols) + " |",
+              "|---" * (len(cols) + 1) + "|"]  # fmt: skip
+    for leg, m in held_out["tuned"]["per_leg"].items():
+        lines.append(f"| {leg} | " + " | ".join(_fmt(m.get(c)) for c in cols) + " |")
+    t = summary["tuned"]
+    lines += [
+        "",
+        "## Tuned config (`tuned.json`)",
+        "",
+        f"m {t['margin_m']:.4g}, p {t['eps_v_percentile']:.4g} %, ε_p {t['eps_p']:.4g} m, "
+        f"cut-off {t['lowpass_cutoff_hz']:.4g} Hz, ε_v {[round(e, 4) for e in t['eps_v']]}. "
+        "Validation comparison with the thesis defaults, the Focchi baseline and a grid search: "
+        "[tune_report/report.md](tune_report/report.md).",
+        "",
+        "## Figures",
+        "",
+    ]
+    for name in pngs:
+        lines.append(f"![{name}]({name})")
+    for path in sorted((out / "tune_report").glob("*.png")):
+        lines.append(f"![{path.name}](tune_report/{path.name})")
+    lines += ["", "## Stage times", ""]
+    lines += [f"- {k}: {v:.1f} s" for k, v in times.items()]
+    return "\n".join(lines) + "\n"
