@@ -2,6 +2,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from jax.test_util import check_grads
 
 from jaxslip.detect import signals
 
@@ -65,3 +66,85 @@ def test_lowpass_gain_in_unit_interval(fc):
     a = float(signals.lowpass_gain(1e-3, fc))
     assert 0.0 < a < 1.0
     np.testing.assert_allclose(a, 1e-3 / (1 / (2 * np.pi * fc) + 1e-3), rtol=1e-6)
+
+
+METHODS = ["scan", "associative"]
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("fc", [0.01, 2.0, 20.0, 300.0, 1e9])
+def test_lowpass_methods_match_numpy_loop_float64(rng, method, fc):
+    t = np.cumsum(rng.uniform(0.5e-3, 2e-3, 2000))
+    x = rng.uniform(0.0, 2.0, (2000, 4, 2))  # ΔV̄, ΔP are >= 0
+    with jax.enable_x64(True):
+        got = np.asarray(
+            jax.jit(signals.lowpass, static_argnames="method")(x, t, fc, method=method)
+        )
+    np.testing.assert_allclose(got, _numpy_lowpass(x, t, fc), rtol=1e-12)
+    np.testing.assert_array_equal(got[0], x[0])
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_lowpass_float32_within_1e5_of_float64_loop(rng, method):
+    t = np.arange(5000) * 1e-3
+    x = rng.uniform(0.0, 2.0, (5000, 8)).astype(np.float32)
+    got = np.asarray(signals.lowpass(x, t, 20.0, method=method))
+    assert got.dtype == np.float32
+    # float32 time stamps (x64 off): the reference sees the same rounded t.
+    t32 = t.astype(np.float32).astype(float)
+    np.testing.assert_allclose(got, _numpy_lowpass(x.astype(float), t32, 20.0), rtol=1e-5)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_lowpass_long_log_is_stable(rng, method):
+    # 10 minutes at 1 kHz: bounded by the input's range and equal to the sequential loop.
+    n = 600_000
+    t = np.arange(n) * 1e-3
+    x = rng.uniform(0.0, 1.0, (n, 2))
+    with jax.enable_x64(True):
+        got = np.asarray(
+            jax.jit(signals.lowpass, static_argnames="method")(x, t, 5.0, method=method)
+        )
+    ref = _numpy_lowpass(x[:, 0], t, 5.0)
+    np.testing.assert_allclose(got[:, 0], ref, rtol=1e-12)
+    assert np.isfinite(got).all() and got.min() >= 0.0 and got.max() <= 1.0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_lowpass_very_low_cutoff_keeps_its_tiny_gain(method):
+    # a ≈ 6e-9: 1 − a is exact only in the complement form; y creeps towards the step.
+    fc, dt, n = 1e-6, 1e-3, 1000
+    a = dt / (1.0 / (2 * np.pi * fc) + dt)
+    t = np.arange(n) * dt
+    x = np.ones(n)
+    x[0] = 0.0
+    with jax.enable_x64(True):
+        y = np.asarray(signals.lowpass(x, t, fc, method=method))
+    np.testing.assert_allclose(y[1:], -np.expm1(np.arange(1, n) * np.log1p(-a)), rtol=1e-9)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_no_filter_is_exact_identity_for_both_methods(rng, method, dtype):
+    x = rng.normal(size=(1000, 4, 2)).astype(dtype)
+    with jax.enable_x64(dtype == np.float64):
+        y = np.asarray(signals.lowpass(x, np.arange(1000) * 1e-3, jnp.inf, method=method))
+    np.testing.assert_array_equal(y, x)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_lowpass_gradients_in_cutoff_and_data(rng, method):
+    t = np.cumsum(rng.uniform(0.5e-3, 2e-3, 64))
+    x0 = rng.uniform(0.0, 1.0, (64, 3))
+    w = rng.normal(size=(64, 3))
+    with jax.enable_x64(True):
+
+        def loss(fc, x):
+            return jnp.sum(w * signals.lowpass(x, t, fc, method=method))
+
+        check_grads(loss, (jnp.float64(12.0), jnp.asarray(x0)), order=2, modes=("fwd", "rev"))
+
+
+def test_lowpass_rejects_unknown_method():
+    with pytest.raises(ValueError, match="method"):
+        signals.lowpass(jnp.ones(3), jnp.arange(3.0), 5.0, method="fft")

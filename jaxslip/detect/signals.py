@@ -75,8 +75,60 @@ def lowpass_gain(dt: jax.Array, cutoff_hz: jax.Array) -> jax.Array:
     return dt / (rc + dt)
 
 
-def lowpass(x: jax.Array, t: jax.Array, cutoff_hz: jax.Array) -> jax.Array:
-    """First-order low-pass filter over the leading (time) axis, as a ``lax.scan``.
+LOWPASS_METHODS = ("auto", "scan", "associative")
+
+
+def _combine(first, second):
+    """Composition of two affine filter maps in complement form (SPEC §10 recurrence).
+
+    An element (c, b) is the map y ↦ y − c y + b, i.e. y ↦ (1 − c) y + b; the
+    sample k of the filter is (a_k, a_k x_k). Applying ``first`` then
+    ``second`` gives (c₁ + c₂ − c₁ c₂, b₁ − c₂ b₁ + b₂). Keeping c = 1 − A
+    instead of A = Π (1 − a_k) keeps full relative precision of tiny gains
+    (very low cut-offs), where 1 − a would round to 1.
+    """
+    c1, b1 = first
+    c2, b2 = second
+    return c1 + c2 - c1 * c2, b1 - c2 * b1 + b2
+
+
+def filter_recurrence(
+    x: jax.Array, a: jax.Array, y_prev: jax.Array, method: str = "scan"
+) -> jax.Array:
+    """The SPEC §10 recurrence y_k = y_{k−1} + a_k (x_k − y_{k−1}), k = 0..T−1.
+
+    Args:
+      x: (T, ...) signal.
+      a: (T, ...) gains in [0, 1], broadcastable to x (e.g. (T, 1, ...)).
+      y_prev: (...) the filter state before x_0 (y_{−1}).
+      method: ``"scan"`` (sequential ``lax.scan``: exactly the formula, in
+        order) or ``"associative"`` (``lax.associative_scan`` over the
+        composition of affine maps, see ``_combine``: O(log T) depth,
+        parallel over time; equal to the sequential result up to rounding).
+
+    Returns:
+      (T, ...) y, dtype of x.
+    """
+    if method == "scan":
+
+        def step(y, inputs):
+            x_k, a_k = inputs
+            y = y + a_k * (x_k - y)
+            return y, y
+
+        _, y = lax.scan(step, y_prev, (x, jnp.broadcast_to(a, x.shape)))
+        return y
+    if method == "associative":
+        a = jnp.broadcast_to(a, x.shape)
+        c = jnp.concatenate([jnp.ones_like(x[:1]), a])
+        b = jnp.concatenate([y_prev[None], a * x])
+        _, y = lax.associative_scan(_combine, (c, b))
+        return y[1:]
+    raise ValueError(f"method must be 'scan' or 'associative', got {method!r}")
+
+
+def lowpass(x: jax.Array, t: jax.Array, cutoff_hz: jax.Array, *, method: str = "auto") -> jax.Array:
+    """First-order low-pass filter over the leading (time) axis (SPEC §10).
 
     Exactly SPEC §10: y_0 = x_0, y_k = y_{k−1} + a_k (x_k − y_{k−1}),
     a_k = dt_k / (RC + dt_k), RC = 1 / (2π f_c), dt_k = t_k − t_{k−1}.
@@ -86,20 +138,23 @@ def lowpass(x: jax.Array, t: jax.Array, cutoff_hz: jax.Array) -> jax.Array:
       x: (T, ...) signal.
       t: (T,) strictly increasing time stamps [s].
       cutoff_hz: scalar cut-off f_c [Hz] (> 0, or inf); differentiable.
+      method: ``"scan"``, ``"associative"`` (see ``filter_recurrence``) or
+        ``"auto"``: ``"scan"`` on CPU, where it measured 3–6× faster than the
+        associative form for 60k–600k samples (BENCHMARKS.md), and
+        ``"associative"`` on accelerators, where time parallelism pays.
 
     Returns:
       (T, ...) filtered signal, dtype of x.
     """
+    if method not in LOWPASS_METHODS:
+        raise ValueError(f"method must be one of {LOWPASS_METHODS}, got {method!r}")
+    if method == "auto":
+        method = "scan" if jax.default_backend() == "cpu" else "associative"
     x = jnp.asarray(x)
     cutoff_hz = jnp.asarray(cutoff_hz, x.dtype)
     gain = lowpass_gain(time_steps(t).astype(x.dtype), cutoff_hz)
-    no_filter = jnp.isinf(cutoff_hz)
-    gain = gain.reshape(gain.shape + (1,) * (x.ndim - 1))  # (T - 1, 1, ...)
-
-    def step(y, inputs):
-        x_k, a_k = inputs
-        y = jnp.where(no_filter, x_k, y + a_k * (x_k - y))
-        return y, y
-
-    _, y = lax.scan(step, x[0], (x[1:], gain))
-    return jnp.concatenate([x[:1], y], axis=0)
+    # a_0 = 0 with y_{-1} = x_0 gives y_0 = x_0 (set exactly below as well).
+    gain = jnp.concatenate([jnp.zeros_like(gain[:1]), gain])
+    gain = gain.reshape(gain.shape + (1,) * (x.ndim - 1))  # (T, 1, ...)
+    y = filter_recurrence(x, gain, x[0], method).at[0].set(x[0])
+    return jnp.where(jnp.isinf(cutoff_hz), x, y)
