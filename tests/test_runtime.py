@@ -146,3 +146,52 @@ def test_detect_log_checks_its_input(log):
         runtime.detect_log({k: v for k, v in log.items() if k != "contact"}, cfg)
     with pytest.raises(InputError, match="eps-v-mode"):
         runtime.detect_log(log, cfg, eps_v_mode="median")
+
+
+@pytest.mark.parametrize("cutoff", [20.0, None])
+@pytest.mark.parametrize("mode", ["config", "percentile"])
+def test_chunked_batch_equals_one_call_thesis_detect(monkeypatch, cutoff, mode):
+    # Realistic-length log over many chunks (and a padded last one): detect_log carries the
+    # filter state across chunks; same float64 flags and values as one thesis.detect call.
+    import jax
+
+    from jaxslip.detect import thesis
+
+    log = synthetic_log(np.random.default_rng(5), n=3001, uniform=False, slip=(900, 1400))
+    cfg = runtime.validate_config({**GOOD, "lowpass_cutoff_hz": cutoff})
+    monkeypatch.setattr(runtime, "CHUNK", 256)
+    out = runtime.detect_log(log, cfg, eps_v_mode=mode)
+    with jax.enable_x64(True):
+        ref = jax.jit(thesis.detect, static_argnames=("form", "eps_v_mode"))(
+            *(np.asarray(log[k], np.float64) for k in runtime.FOOT_KEYS),
+            log["contact"], log["t"], cfg.to_params(np.float64),
+            form="hard", eps_v_mode="absolute" if mode == "config" else "percentile",
+        )  # fmt: skip
+    np.testing.assert_array_equal(out["slip"], np.asarray(ref.slip))
+    np.testing.assert_allclose(out["dv_bar"], ref.dv_bar, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(out["dp"], ref.dp, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(out["eps_v"], ref.eps_v, rtol=1e-13)
+    assert out["slip"].any()
+
+
+def test_streaming_equals_chunked_batch_on_a_long_log(monkeypatch):
+    log = synthetic_log(np.random.default_rng(8), n=5000, uniform=False, slip=(1000, 3000))
+    cfg = runtime.validate_config(GOOD)
+    monkeypatch.setattr(runtime, "CHUNK", 512)
+    batch = runtime.detect_log(log, cfg)
+    det = runtime.StreamingDetector(cfg)
+    keys = ("foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b", "contact")
+    bits = [det.step_bits(log["t"][k], *(log[key][k] for key in keys)) for k in range(5000)]
+    flags = (np.array(bits)[:, None] >> np.arange(4)) & 1
+    np.testing.assert_array_equal(flags.astype(bool), batch["slip"])
+    assert batch["slip"].sum() > 100
+
+
+def test_streaming_accepts_nested_lists(log):
+    cfg = runtime.validate_config(GOOD)
+    a, b = runtime.StreamingDetector(cfg), runtime.StreamingDetector(cfg)
+    for k in range(50):
+        sample = {key: log[key][k] for key in log}
+        as_lists = {key: np.asarray(v).tolist() for key, v in sample.items()}
+        np.testing.assert_array_equal(a.step(sample), b.step(as_lists))
+    assert a.dv_bar == b.dv_bar and a.dp == b.dp

@@ -4,8 +4,10 @@
   config. Every field is checked for presence, type and range (4 values for
   ``eps_v``); unknown fields and unknown ``schema_version`` are rejected.
   Problems raise ``InputError`` naming the file and field.
-* ``detect_log``: the hard thesis detector (``thesis.detect``) over a whole
-  log, jit-compiled and run in float64.
+* ``detect_log``: the hard thesis detector over a whole log, in float64, as
+  a jit-compiled kernel run over chunks of ``CHUNK`` samples with the filter
+  state carried across (same equations and flags as one ``thesis.detect``
+  call; per-sample cost no longer grows with the log's length).
 * ``StreamingDetector``: the same detector one sample at a time, holding the
   filter state, for a 1 kHz control loop. It is plain Python float (float64)
   arithmetic: a jitted call costs more in dispatch than the whole step (see
@@ -13,6 +15,9 @@
   ``eps_v_mode="config"`` on the same data; the filtered signals agree to a
   few ulp (XLA fuses multiply-adds into FMAs, Python does not), so a flag could
   only differ if a signal sat within ~1e-15 (relative) of its threshold.
+  Float64 is kept on both sides on purpose: in float32 the two paths would
+  differ by ~1e-7 relative, so flags near a threshold could differ, and long
+  logs' time stamps need float64 for dt anyway.
 """
 
 import json
@@ -24,9 +29,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxslip.detect import thesis
+from jaxslip.detect import signals, thesis
 from jaxslip.errors import InputError
 
 SCHEMA_VERSION = 1
@@ -203,7 +209,35 @@ def save_config(config: Config, path: str | os.PathLike) -> None:
     atomic_write(path, lambda f: f.write(text.encode("utf-8")))
 
 
-_detect_jit = jax.jit(thesis.detect, static_argnames=("form", "eps_v_mode"))
+# detect_log runs the log in chunks of at most CHUNK samples (a power of two:
+# short logs are padded up to the next power of two, so few shapes compile).
+# Per-chunk buffers stay small and are reused between calls; one XLA call over
+# a whole 10-minute log allocated ~150 MB of fresh temporaries per call, and
+# their first-touch page faults made long logs ~2× slower per sample.
+CHUNK = 8192
+
+
+def _chunk_kernel(pos, vel, pos_des, vel_des, contact, dt, state, first, params):
+    """Hard detector on one chunk, continuing the filter from ``state`` (4, 2).
+
+    Same equations as ``thesis.detect(form="hard", eps_v_mode="absolute")``:
+    ΔV̄ (eq. 4.2.3), ΔP (eq. 4.2.6), SPEC §10 filter, β = α ∧ (ΔV̄ > ε_v) ∧
+    (ΔP > ε_p) (eq. 4.2.4, 4.2.9); the time axis leads, legs second.
+    """
+    dv = signals.scaled_velocity_deviation(vel_des, vel, params.margin_m)  # (N, 4)
+    dp = signals.position_deviation(pos_des, pos)
+    x = jnp.stack([dv, dp], axis=-1)  # (N, 4, 2)
+    a = signals.lowpass_gain(dt, params.lowpass_cutoff_hz)
+    # First chunk: y_{-1} = x_0, so y_0 = x_0 + a_0 (x_0 − x_0) = x_0 exactly.
+    y_prev = jnp.where(first, x[0], state)
+    y = signals.filter_recurrence(x, a[:, None, None], y_prev, "scan")
+    y = jnp.where(jnp.isinf(params.lowpass_cutoff_hz), x, y)  # no filter: y = x
+    dv_bar, dp_bar = y[..., 0], y[..., 1]
+    slip = contact & (dv_bar > params.eps_v) & (dp_bar > params.eps_p)
+    return slip, dv_bar, dp_bar, y[-1]
+
+
+_chunk_jit = jax.jit(_chunk_kernel)
 
 
 def _check_log(log: Mapping[str, np.ndarray], source: str) -> int:
@@ -232,6 +266,12 @@ def detect_log(
 ) -> dict[str, np.ndarray]:
     """Runs the hard thesis detector over a whole log (batch), in float64.
 
+    The log is processed in chunks of ``CHUNK`` samples by one compiled kernel
+    (ΔV̄ eq. 4.2.3, ΔP eq. 4.2.6, SPEC §10 filter continued from the previous
+    chunk's state, eq. 4.2.4/4.2.9 flags), so memory per call stays small;
+    results equal one ``thesis.detect(form="hard")`` call over the log. In
+    ``"percentile"`` mode ε_v is numpy's linear percentile (SPEC §10).
+
     Args:
       log: dict with ``t`` (T,), ``foot_pos_b``, ``foot_vel_b``,
         ``foot_pos_des_b``, ``foot_vel_des_b`` (T, 4, 3) in B [m, m/s] and
@@ -248,26 +288,43 @@ def detect_log(
     """
     if eps_v_mode not in EPS_V_MODES:
         raise InputError("--eps-v-mode", None, f"must be one of {EPS_V_MODES}")
-    _check_log(log, source)
-    mode = "absolute" if eps_v_mode == "config" else "percentile"
+    n = _check_log(log, source)
+    t = np.asarray(log["t"], np.float64)
+    contact = np.asarray(log["contact"], bool)
+    feet = [np.asarray(log[k], np.float64) for k in FOOT_KEYS]
+    size = min(CHUNK, 1 << (n - 1).bit_length())
+    slip = np.empty((n, NUM_LEGS), bool)
+    dv_bar = np.empty((n, NUM_LEGS))
+    dp = np.empty((n, NUM_LEGS))
     with jax.enable_x64(True):
-        arrays = [np.asarray(log[k], np.float64) for k in FOOT_KEYS]
-        contact = np.asarray(log["contact"], bool)
-        out = _detect_jit(
-            *arrays,
-            contact,
-            np.asarray(log["t"], np.float64),
-            config.to_params(np.float64),
-            form="hard",
-            eps_v_mode=mode,
+        params = config.to_params(np.float64)
+        state = np.zeros((NUM_LEGS, 2))
+        for start in range(0, n, size):
+            stop = min(start + size, n)
+            dt = np.diff(t[start:stop], prepend=t[start - 1] if start else t[0] - 1.0)
+            chunk = [x[start:stop] for x in feet] + [contact[start:stop], dt]
+            if stop - start < size:  # pad the last chunk; the filter is causal
+                pad = size - (stop - start)
+                chunk = [np.concatenate([c, np.repeat(c[-1:], pad, axis=0)]) for c in chunk]
+            out = _chunk_jit(*chunk, state, start == 0, params)
+            k = stop - start
+            slip[start:stop], dv_bar[start:stop], dp[start:stop] = (
+                np.asarray(o)[:k] for o in out[:3]
+            )
+            state = out[3]
+    if eps_v_mode == "config":
+        eps_v = np.asarray(config.eps_v, np.float64)
+    else:  # eq. 4.2.5 offline: numpy's linear percentile of each leg's stance ΔV̄ (SPEC §10)
+        eps_v = np.array(
+            [
+                np.percentile(dv_bar[contact[:, i], i], config.eps_v_percentile)
+                if contact[:, i].any()
+                else np.inf
+                for i in range(NUM_LEGS)
+            ]
         )
-        return {
-            "slip": np.asarray(out.slip),
-            "dv_bar": np.asarray(out.dv_bar),
-            "dp": np.asarray(out.dp),
-            "contact": contact,
-            "eps_v": np.asarray(out.eps_v),
-        }
+        slip = contact & (dv_bar > eps_v) & (dp > config.eps_p)
+    return {"slip": slip, "dv_bar": dv_bar, "dp": dp, "contact": contact, "eps_v": eps_v}
 
 
 class StreamingDetector:
@@ -284,10 +341,12 @@ class StreamingDetector:
                           "foot_pos_des_b": pd, "foot_vel_des_b": vd, "contact": c})
     """
 
+    __slots__ = ("config", "_m", "_eps_v", "_eps_p", "_rc", "_t", "dv_bar", "dp")
+
     def __init__(self, config: Config):
         self.config = config
         self._m = float(config.margin_m)
-        self._eps_v = [float(e) for e in config.eps_v]
+        self._eps_v = tuple(float(e) for e in config.eps_v)
         self._eps_p = float(config.eps_p)
         cutoff = config.lowpass_cutoff_hz
         self._rc = None if cutoff is None else 1.0 / (2.0 * math.pi * float(cutoff))
@@ -322,12 +381,20 @@ class StreamingDetector:
         ]
 
     def step_bits(self, t, foot_pos_b, foot_vel_b, foot_pos_des_b, foot_vel_des_b, contact) -> int:
-        """Like ``step`` with positional arguments; returns the flags as bits (LF = bit 0)."""
+        """Like ``step`` with positional arguments; returns the flags as bits (LF = bit 0).
+
+        Each (4, 3) input becomes one flat list of Python floats (``ravel().tolist()``:
+        one list per array, so few allocations and rare garbage collections), then
+        eq. 4.2.3, 4.2.6, the SPEC §10 filter and eq. 4.2.4/4.2.9 run on floats, in
+        the same order of operations as the batch kernel.
+        """
         t = float(t)
-        pos = foot_pos_b.tolist() if hasattr(foot_pos_b, "tolist") else foot_pos_b
-        vel = foot_vel_b.tolist() if hasattr(foot_vel_b, "tolist") else foot_vel_b
-        pos_d = foot_pos_des_b.tolist() if hasattr(foot_pos_des_b, "tolist") else foot_pos_des_b
-        vel_d = foot_vel_des_b.tolist() if hasattr(foot_vel_des_b, "tolist") else foot_vel_des_b
+        pos, vel, pos_d, vel_d = (
+            _flat(foot_pos_b),
+            _flat(foot_vel_b),
+            _flat(foot_pos_des_b),
+            _flat(foot_vel_des_b),
+        )
         alpha = contact.tolist() if hasattr(contact, "tolist") else contact
         m, eps_v, eps_p, sqrt = self._m, self._eps_v, self._eps_p, math.sqrt
         dv_bar, dp = self.dv_bar, self.dp
@@ -339,14 +406,22 @@ class StreamingDetector:
                 raise InputError("stream", "t", f"not increasing ({t} after {self._t})")
             a = dt / (self._rc + dt)  # SPEC §10
         self._t = t
-        bits, i = 0, 0
-        for (vx, vy, vz), (dx, dy, dz), (px, py, pz), (qx, qy, qz), on, ev in zip(
-            vel, vel_d, pos, pos_d, alpha, eps_v, strict=True
-        ):
-            ex = (dx - vx) / (abs(dx) + m)  # eq. 4.2.3
-            ey = (dy - vy) / (abs(dy) + m)
-            ez = (dz - vz) / (abs(dz) + m)
+        bits = 0
+        for i in range(NUM_LEGS):
+            j = 3 * i
+            dx, dy, dz = vel_d[j], vel_d[j + 1], vel_d[j + 2]
+            ex = (dx - vel[j]) / (abs(dx) + m)  # eq. 4.2.3
+            ey = (dy - vel[j + 1]) / (abs(dy) + m)
+            ez = (dz - vel[j + 2]) / (abs(dz) + m)
             dv = sqrt(ex * ex + ey * ey + ez * ez)
+            qx, qy, qz, px, py, pz = (
+                pos_d[j],
+                pos_d[j + 1],
+                pos_d[j + 2],
+                pos[j],
+                pos[j + 1],
+                pos[j + 2],
+            )
             p = abs(sqrt(qx * qx + qy * qy + qz * qz) - sqrt(px * px + py * py + pz * pz))  # 4.2.6
             if a is not None:
                 y = dv_bar[i]
@@ -355,10 +430,16 @@ class StreamingDetector:
                 p = y + a * (p - y)
             dv_bar[i] = dv
             dp[i] = p
-            if on and dv > ev and p > eps_p:  # eq. 4.2.4, 4.2.9
+            if alpha[i] and dv > eps_v[i] and p > eps_p:  # eq. 4.2.4, 4.2.9
                 bits |= 1 << i
-            i += 1
         return bits
+
+
+def _flat(x) -> list:
+    """A (4, 3) array or nested sequence as a flat list of 12 Python floats."""
+    if hasattr(x, "ravel"):
+        return x.ravel().tolist()
+    return [float(c) for row in x for c in row]
 
 
 def _flag_pattern(bits: int) -> np.ndarray:
