@@ -1,11 +1,15 @@
 """Detection speed: batch throughput (vs numpy, same run) and streaming step latency.
 
 Run: ``JAX_PLATFORMS=cpu python benchmarks/bench_detect.py``. Compilation is
-timed apart from execution (AOT ``lower().compile()``).
+timed apart from execution (AOT ``lower().compile()``, or a warm-up call for
+``runtime.detect_log``). Each row also gives the minor page faults of its best
+run: fresh large buffers are paid for in first-touch faults.
 """
 
 import json
+import os
 import platform
+import resource
 import subprocess
 import sys
 import time
@@ -17,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from _detect_data import numpy_detector, synthetic_log  # noqa: E402
 
-from jaxslip.detect import runtime, thesis  # noqa: E402
+from jaxslip.detect import runtime, signals, thesis  # noqa: E402
 
 CFG = runtime.validate_config(
     {"schema_version": 1, "margin_m": 0.3, "eps_v": [0.5] * 4, "eps_v_percentile": 99.0,
@@ -34,12 +38,15 @@ def long_log(n):
     return log
 
 
-def best_of(fn, repeat):
+def best_of(fn, repeat, faults=None):
     times = []
     for _ in range(repeat):
+        f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
+        if faults is not None and times[-1] == min(times):
+            faults[:] = [resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0]
     return min(times)
 
 
@@ -56,11 +63,43 @@ def bench_batch(n, dtype):
         )
         compile_s = time.perf_counter() - t0
         jax.block_until_ready(fn(*args, params))
-        run_s = best_of(lambda: jax.block_until_ready(fn(*args, params)), 7)
+        faults = []
+        run_s = best_of(lambda: jax.block_until_ready(fn(*args, params)), 7, faults)
     np_s = best_of(lambda: numpy_detector(log, 0.3, CFG.eps_v, 0.005, 20.0), 2)
-    return {"T": n, "dtype": np.dtype(dtype).name, "compile_s": compile_s, "jax_s": run_s,
-            "numpy_s": np_s, "jax_Mls": 4 * n / run_s / 1e6, "numpy_Mls": 4 * n / np_s / 1e6,
+    return {"path": "thesis.detect (one XLA call)", "T": n, "dtype": np.dtype(dtype).name,
+            "compile_s": compile_s, "jax_s": run_s, "numpy_s": np_s, "minflt": faults[0],
+            "jax_Mls": 4 * n / run_s / 1e6, "numpy_Mls": 4 * n / np_s / 1e6,
             "ratio": np_s / run_s}  # fmt: skip
+
+
+def bench_detect_log(n, mode="config"):
+    """``runtime.detect_log`` end to end (numpy in, numpy out, float64, chunked)."""
+    log = long_log(n)
+    t0 = time.perf_counter()
+    runtime.detect_log(log, CFG, mode)  # compiles the chunk kernel(s)
+    first_s = time.perf_counter() - t0
+    faults = []
+    run_s = best_of(lambda: runtime.detect_log(log, CFG, mode), 7, faults)
+    pct = 99.0 if mode == "percentile" else None
+    np_s = best_of(lambda: numpy_detector(log, 0.3, CFG.eps_v, 0.005, 20.0, pct), 2)
+    return {"path": f"runtime.detect_log ({mode})", "T": n, "dtype": "float64",
+            "first_call_s": first_s, "jax_s": run_s, "numpy_s": np_s, "minflt": faults[0],
+            "jax_Mls": 4 * n / run_s / 1e6, "numpy_Mls": 4 * n / np_s / 1e6,
+            "ratio": np_s / run_s}  # fmt: skip
+
+
+def bench_lowpass(n, dtype):
+    """The filter alone on (T, 4, 2): sequential ``lax.scan`` vs ``lax.associative_scan``."""
+    x = np.random.default_rng(1).uniform(0.0, 1.0, (n, 4, 2)).astype(dtype)
+    t = np.arange(n) * 1e-3
+    row = {"T": n, "dtype": np.dtype(dtype).name}
+    with jax.enable_x64(dtype == np.float64):
+        for method in ("scan", "associative"):
+            fn = jax.jit(lambda x, t, m=method: signals.lowpass(x, t, 20.0, method=m))
+            fn = fn.lower(x, t).compile()
+            jax.block_until_ready(fn(x, t))
+            row[f"{method}_ms"] = 1e3 * best_of(lambda f=fn: jax.block_until_ready(f(x, t)), 7)
+    return row
 
 
 def latencies(step, samples, n_warm=2000):
@@ -82,8 +121,6 @@ def bench_streaming(n=60000):
     python_us = latencies(det.step, samples)
     # Alternative: the same step as an AOT-compiled XLA call (float64), state passed in/out.
     with jax.enable_x64(True):
-        from jaxslip.detect import signals
-
         params = CFG.to_params(np.float64)
 
         def xla_step(state, t, pos, vel, pos_d, vel_d, contact):
@@ -119,12 +156,21 @@ def bench_streaming(n=60000):
 def main():
     cpu = subprocess.run(["lscpu"], capture_output=True, text=True).stdout
     model = next((ln.split(":", 1)[1].strip() for ln in cpu.splitlines() if "Model name" in ln), "")
-    info = {"cpu": model, "python": platform.python_version(), "jax": jax.__version__,
-            "numpy": np.__version__, "date": time.strftime("%Y-%m-%d")}  # fmt: skip
-    print(json.dumps(info))
-    for n, dtype in ((60000, np.float32), (60000, np.float64), (600000, np.float64)):
-        print(json.dumps(bench_batch(n, dtype)))
-    print(json.dumps(bench_streaming()))
+    info = {"cpu": model, "cores": os.cpu_count(), "python": platform.python_version(),
+            "jax": jax.__version__, "numpy": np.__version__, "date": time.strftime("%Y-%m-%d"),
+            "loadavg_start": os.getloadavg()}  # fmt: skip
+    print(json.dumps(info), flush=True)
+    for n in (60000, 600000):
+        print(json.dumps(bench_detect_log(n)), flush=True)
+    print(json.dumps(bench_detect_log(600000, "percentile")), flush=True)
+    for n in (60000, 600000):
+        for dtype in (np.float32, np.float64):
+            print(json.dumps(bench_batch(n, dtype)), flush=True)
+    for n in (60000, 600000):
+        for dtype in (np.float32, np.float64):
+            print(json.dumps(bench_lowpass(n, dtype)), flush=True)
+    print(json.dumps(bench_streaming()), flush=True)
+    print(json.dumps({"loadavg_end": os.getloadavg()}))
 
 
 if __name__ == "__main__":
