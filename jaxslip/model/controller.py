@@ -10,6 +10,13 @@ tau = -J^T F. The legs' own gravity and Coriolis torques (``qfrc_bias``) are
 compensated. The controller sees the simulator's true state (a real robot has
 a state estimator); the slip detector sees only the noisy sensors.
 
+Swing legs (clean touchdowns and lift-offs on high-friction ground):
+inertia feed-forward of the planned joint acceleration with the legs' own
+joint-space inertia (``leg_inertia``), a velocity target relative to the
+ground (true trunk motion), a target offset that keeps the foot fixed in W
+where the planner wants it fixed although the trunk does not move exactly as
+planned, and a height referenced to the ground rather than to the trunk.
+
 Pure functions of one robot; vmap for many.
 """
 
@@ -17,6 +24,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxslip.model import gait, hyq, kinematics
 
@@ -62,9 +70,20 @@ class ControllerParams(NamedTuple):
 
 
 class ControllerState(NamedTuple):
-    """Carried between control steps: the last IK solution (warm start)."""
+    """Carried between control steps.
 
-    q_des: jax.Array  # (12,) [rad]
+    Attributes:
+      q_des: (12,) the last IK solution (warm start) [rad].
+      qd_plan: (12,) the last planned joint velocities, for the swing legs'
+        acceleration feed-forward (finite difference) [rad/s].
+      foot_offset_h: (4, 2) horizontal offset of each foot target in H that
+        keeps a lifting or descending swing foot fixed in W although the trunk
+        does not move exactly as planned [m].
+    """
+
+    q_des: jax.Array
+    qd_plan: jax.Array
+    foot_offset_h: jax.Array
 
 
 class Command(NamedTuple):
@@ -78,6 +97,13 @@ class Command(NamedTuple):
 
 
 IK_ITERATIONS = 2
+# Bound on the planned joint acceleration used by the swing feed-forward [rad/s^2].
+QDD_MAX = 400.0
+# Time constants of the feet's target offset: an unloading stance foot's
+# target moves onto the foot; the offset decays in stance and in mid-swing [s].
+RELEASE_S = 0.02
+OFFSET_DECAY_STANCE_S = 0.06
+OFFSET_DECAY_SWING_S = 0.03
 
 
 def default_params() -> ControllerParams:
@@ -102,7 +128,36 @@ def default_params() -> ControllerParams:
 
 def init_state(q: jax.Array) -> ControllerState:
     """Controller state for a robot starting at joint angles q (12,)."""
-    return ControllerState(q_des=jnp.asarray(q, jnp.float32))
+    q = jnp.asarray(q, jnp.float32)
+    return ControllerState(q_des=q, qd_plan=jnp.zeros_like(q), foot_offset_h=jnp.zeros((4, 2)))
+
+
+def leg_inertia(q: jax.Array) -> jax.Array:
+    """Joint-space inertia of each leg with the trunk held fixed, (4, 3, 3) [kg m^2].
+
+    The legs' diagonal blocks of the whole-body mass matrix:
+    sum over links of m Jv^T Jv + Jw^T I_B Jw (link COM Jacobians in B).
+    """
+    chain = kinematics.leg_chain()
+
+    def one(q_leg, leg):
+        def coms(ql):
+            rots, poss = kinematics.leg_link_frames(ql, leg)
+            return poss + jnp.einsum("kij,kj->ki", rots, jnp.asarray(chain.com[leg], ql.dtype))
+
+        jv = jax.jacfwd(coms)(q_leg)  # (3 links, 3, 3 joints)
+        rots, _ = kinematics.leg_link_frames(q_leg, leg)
+        axes_b = jnp.einsum("kij,kj->ki", rots, jnp.asarray(chain.joint_axis[leg], q_leg.dtype))
+        mask = jnp.asarray(np.tril(np.ones((3, 3))), q_leg.dtype)  # link k moves with joints <= k
+        jw = axes_b.T[None, :, :] * mask[:, None, :]  # (link, 3, joint)
+        inertia_b = rots @ jnp.asarray(chain.inertia[leg], q_leg.dtype) @ rots.transpose(0, 2, 1)
+        mass = jnp.asarray(chain.mass[leg], q_leg.dtype)
+        m_lin = jnp.einsum("k,kai,kaj->ij", mass, jv, jv)
+        m_rot = jnp.einsum("kai,kab,kbj->ij", jw, inertia_b, jw)
+        return m_lin + m_rot
+
+    q_legs = q.reshape(4, 3)
+    return jnp.stack([one(q_legs[i], i) for i in range(4)])
 
 
 def quat_to_mat(quat: jax.Array) -> jax.Array:
@@ -200,16 +255,75 @@ def control(
     # z up), so swing heights and footholds are relative to level ground
     # whatever the trunk's roll and pitch; rotate into B with the attitude.
     rot_hb = rot_yaw.T @ rot  # B -> H
-    foot_pos_des_b = ref.foot_pos_des_b @ rot_hb
+    dt = hyq.TIMESTEP_S
+    omega_w = rot @ robot.base_angvel_b
+    # A foot target p_h in H sits in W at trunk + R_yaw p_h. Where the planner
+    # wants a swing foot fixed in W (swing_lock) it assumed the planned trunk
+    # motion; integrate the difference to the true motion into an offset, so
+    # the foot really stays put; elsewhere the offset decays.
+    vel_act_h = rot_yaw.T @ robot.base_vel_w
+    # (the planner's trunk motion at a foot uses the nominal foothold)
+    nominal_h = gait.nominal_footholds_b(base_height_des_m)
+    perp = jnp.stack([-nominal_h[:, 1], nominal_h[:, 0]], -1)
+    d_offset = (ref.base_vel_des_b - vel_act_h[:2])[None, :] + (
+        ref.yaw_rate_des - omega_w[2]
+    ) * perp
+    # After touchdown the offset fades out over OFFSET_DECAY_STANCE_S; while a
+    # foot is unloaded before lift-off its target moves onto the foot itself,
+    # so that the joint PD does not drag a lightly loaded foot (lift-off
+    # scuffs); in mid-swing (foot in the air) the offset decays.
+    feet_h = kinematics.foot_positions(robot.q) @ rot_hb.T
+    release = (feet_h[:, :2] - ref.foot_pos_des_b[:, :2]) - state.foot_offset_h
+    stance_offset = (
+        state.foot_offset_h * (1.0 - dt / OFFSET_DECAY_STANCE_S)
+        + (ref.unload * dt / RELEASE_S)[:, None] * release
+    )
+    offset = jnp.where(
+        ref.swing_lock[:, None] > 0.5,
+        state.foot_offset_h + dt * d_offset,
+        jnp.where(
+            ref.stance[:, None],
+            stance_offset,
+            state.foot_offset_h * (1.0 - dt / OFFSET_DECAY_SWING_S),
+        ),
+    )
+    # swing feet: height referenced to the ground (true trunk height), blended
+    dz = ref.ground_weight * (base_height_des_m - robot.base_pos_w[2])
+    foot_pos_des_h = ref.foot_pos_des_b + jnp.concatenate([offset, dz[:, None]], -1)
+    foot_pos_des_b = foot_pos_des_h @ rot_hb
     foot_vel_des_b = ref.foot_vel_des_b @ rot_hb
     q_des = inverse_kinematics(foot_pos_des_b, state.q_des)
     jac_des = kinematics.leg_jacobians(q_des)
+    qd_plan = jnp.linalg.solve(jac_des, foot_vel_des_b[..., None])[..., 0].reshape(12)
+    swing = ~ref.stance  # (4,)
+
+    # Swing legs track the planned foot velocity relative to the ground, i.e.
+    # with the trunk's true motion instead of the planned one: the planner's
+    # W-velocity of the foot is its velocity in H plus the planned trunk
+    # velocity at the foot; the B velocity that realises it subtracts the true
+    # trunk velocity (v + omega x p). Near lift-off and touchdown the planned
+    # W-velocity is zero, so the foot meets the ground without scuffing.
+    trunk_plan_h = jnp.concatenate(
+        [ref.base_vel_des_b[None, :] + ref.yaw_rate_des * perp, jnp.zeros((4, 1))], -1
+    )
+    foot_vel_ground_w = (ref.foot_vel_des_b + trunk_plan_h) @ rot_yaw.T
+    foot_vel_match_b = (foot_vel_ground_w - robot.base_vel_w[None, :]) @ rot - jnp.cross(
+        robot.base_angvel_b[None, :], foot_pos_des_b
+    )
+    foot_vel_des_b = jnp.where(swing[:, None], foot_vel_match_b, foot_vel_des_b)
     qd_des = jnp.linalg.solve(jac_des, foot_vel_des_b[..., None])[..., 0].reshape(12)
     tau_pd = params.kp_joint * (q_des - robot.q) + params.kd_joint * (qd_des - robot.qd)
 
+    # swing legs: inertia feed-forward of the planned joint acceleration
+    # (finite difference of the planned joint velocities; bounded so that a
+    # phase jump cannot kick the leg)
+    qdd_plan = jnp.clip((qd_plan - state.qd_plan) / hyq.TIMESTEP_S, -QDD_MAX, QDD_MAX)
+    tau_inertia = jnp.einsum("lij,lj->li", leg_inertia(robot.q), qdd_plan.reshape(4, 3))
+    free = swing & ~robot.contact
+    tau_inertia = jnp.where(free[:, None], tau_inertia, 0.0).reshape(12)
+
     # trunk wrench in W
     vel_des_w = rot_yaw @ jnp.concatenate([ref.base_vel_des_b, jnp.zeros(1)])
-    omega_w = rot @ robot.base_angvel_b
     att_err = 0.5 * jnp.array(
         [
             (rot_yaw.T @ rot)[2, 1] - (rot_yaw.T @ rot)[1, 2],
@@ -240,7 +354,7 @@ def control(
     jac = kinematics.leg_jacobians(robot.q)
     tau_ff = -jnp.einsum("lji,lj->li", jac, f_b).reshape(12)
 
-    tau = tau_pd + robot.bias_legs + tau_ff
+    tau = tau_pd + robot.bias_legs + tau_ff + tau_inertia
     tau = jnp.clip(tau, -hyq.TORQUE_LIMIT_NM, hyq.TORQUE_LIMIT_NM)
     command = Command(
         tau=tau,
@@ -249,4 +363,4 @@ def control(
         foot_pos_des_b=foot_pos_des_b,
         foot_vel_des_b=foot_vel_des_b,
     )
-    return ControllerState(q_des=q_des), command
+    return ControllerState(q_des=q_des, qd_plan=qd_plan, foot_offset_h=offset), command

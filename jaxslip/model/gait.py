@@ -14,13 +14,18 @@ trunk.
 
 Both gaits share one cyclic foot pattern. A cycle of length ``cycle_s`` gives
 each leg one swing window ``[offset_i, offset_i + swing_frac)`` (fractions of
-the cycle). During stance the foot moves backwards in B at the trunk's
-commanded velocity, from +L/2 to -L/2 about its nominal foothold with
-L = v (1 - swing_frac) cycle_s; during swing it returns along a cubic Hermite
-curve whose end velocities match the stance velocity (so the foot lifts off
-and touches down at zero speed in W, no scuffing), with a ``step_height_m``
-bump. Feet move in B, so a foot that tracks its desired
-position while in stance carries the trunk forward.
+the cycle). Feet are planned in ground coordinates (B plus the planned trunk
+travel, the ramped command integrated in closed form): a stance foot keeps
+its ground position, so it moves backwards in B at the trunk's commanded
+velocity and, tracking its desired position, carries the trunk; its foothold
+is L/2 ahead of the nominal one, L = v (1 - swing_frac) cycle_s. A swing foot
+stays put in W while it lifts (the first ``SWING_XY_START`` of the swing) and
+while it descends (after ``SWING_XY_END``), and moves to the next foothold in
+between along a smoothstep; so an early or late touchdown meets the ground at
+zero horizontal speed in W (no scuffing, no false slip labels). The height
+rises fast (sine) to ``step_height_m`` and descends to meet the ground at the
+planned touchdown with a small downward speed ``TOUCHDOWN_SPEED``; the stance
+foot then presses on to ``STANCE_DEPTH_M`` below the ground over ``PRESS_S``.
 
 * Trot: diagonal pairs LF+RH and RF+LH swing half a cycle apart;
   ``cycle_s = period_s`` and ``swing_frac = 1 - duty``.
@@ -56,6 +61,15 @@ RAMP_S = 1.0
 # Swing-leg load fade-out before lift-off and fade-in after touchdown [s].
 FADE_OUT_S = 0.15
 FADE_IN_S = 0.03
+# Swing shape (fractions of the swing): the foot moves horizontally (in W)
+# only between SWING_XY_START and SWING_XY_END; its apex is at SWING_APEX.
+SWING_XY_START = 0.1
+SWING_XY_END = 0.75
+SWING_APEX = 0.45
+# Downward foot speed at the planned touchdown, and the time the foot then
+# takes to press on to STANCE_DEPTH_M below the ground [m/s], [s].
+TOUCHDOWN_SPEED = 0.15
+PRESS_S = 2.0 * STANCE_DEPTH_M / TOUCHDOWN_SPEED
 
 
 class GaitParams(NamedTuple):
@@ -95,6 +109,14 @@ class GaitRef(NamedTuple):
       base_vel_des_b: (2,) desired trunk velocity in B (ramped command plus
         CoM shift velocity) [m/s].
       yaw_rate_des: () desired yaw rate (ramped) [rad/s].
+      ground_weight: (4,) in [0, 1], how much the controller references the
+        foot's height to the ground (true trunk height) instead of the trunk:
+        1 in swing from the apex on, fading in the rise and after touchdown.
+      swing_lock: (4,) 1.0 for swing feet that must stay put in W
+        horizontally (lift-off and descent parts of the swing), else 0.
+      swing_progress: (4,) progress through the swing in [0, 1] (0 in stance).
+      unload: (4,) stance feet's load fade-out before lift-off, 0 (full
+        load) to 1 (lift-off); 0 in swing and before the gait starts.
     """
 
     foot_pos_des_b: jax.Array
@@ -105,6 +127,10 @@ class GaitRef(NamedTuple):
     com_shift_vel_b: jax.Array
     base_vel_des_b: jax.Array
     yaw_rate_des: jax.Array
+    ground_weight: jax.Array
+    swing_lock: jax.Array
+    swing_progress: jax.Array
+    unload: jax.Array
 
 
 def default_params(gait: str = "trot", speed_mps: float = 0.3, **overrides) -> GaitParams:
@@ -219,45 +245,90 @@ def _feet(params: GaitParams, t: jax.Array):
     nominal = nominal_footholds_b(params.base_height_m)
     # velocity of the trunk at each nominal foothold (yaw rate adds w x p)
     ramp = jnp.clip(t_gait / RAMP_S, 0.0, 1.0)
-    v_leg = ramp * params.vel_cmd_b[None, :] + ramp * params.yaw_rate * jnp.stack(
+    # Feet are planned in ground coordinates G = xy_B + D(t), where D is the
+    # planned trunk travel at each nominal foothold (the ramped velocity
+    # v (+ yaw rate x p) integrated in closed form): a stance foot keeps its G
+    # (it stays put in W, carrying the trunk), a swing foot moves its G from
+    # the last foothold to the next. The foothold of a stance that begins at
+    # t_td is +L/2 ahead of the nominal one, L = v(t_td) x stance time.
+    v_full = params.vel_cmd_b[None, :] + params.yaw_rate * jnp.stack(
         [-nominal[:, 1], nominal[:, 0]], -1
-    )
-    stride = v_leg * ((1.0 - swing) * cycle)  # (4, 2)
-    # stance: from +L/2 at touchdown to -L/2 at lift-off
-    s_stance = (phase - swing) / (1.0 - swing)
-    xy_stance = stride * (0.5 - s_stance)[:, None]
-    # swing: cycloid from -L/2 to +L/2, height bump
+    )  # (4, 2)
+    stance_s = (1.0 - swing) * cycle
+    swing_s = swing * cycle
+
+    def travel(tg):  # (4,) times -> (4, 2) planned trunk travel D
+        tg = jnp.maximum(tg, 0.0)
+        d = jnp.where(tg < RAMP_S, 0.5 * tg * tg / RAMP_S, tg - 0.5 * RAMP_S)
+        return v_full * d[:, None]
+
+    def foothold(t_td):  # (4,) touchdown times -> (4, 2) G of that stance
+        r = jnp.clip(t_td / RAMP_S, 0.0, 1.0)
+        return 0.5 * v_full * (r * stance_s)[:, None] + travel(t_td)
+
+    t_td_this = t_gait - (phase - swing) * cycle  # stance legs: their touchdown
+    t_lo = t_gait - phase * cycle  # swing legs: their lift-off
+    g_stance = foothold(t_td_this)
+    g_from = foothold(t_lo - stance_s)
+    g_to = foothold(t_lo + swing_s)
+    # swing: the foot stays put in W while it lifts (s < SWING_XY_START) and
+    # while it descends onto the ground (s > SWING_XY_END), so that an early or
+    # late touchdown meets the ground at zero horizontal speed in W; in between
+    # it moves along a smoothstep
     s_swing = jnp.clip(phase / swing, 0.0, 1.0)
-    # cubic Hermite from -L/2 to +L/2 whose end velocities equal the stance
-    # velocity, so the foot leaves and meets the ground at zero speed in W
-    m = -swing / (1.0 - swing)
-    s2, s3 = s_swing**2, s_swing**3
-    hermite = (
-        -0.5 * (2 * s3 - 3 * s2 + 1)
-        + m * (s3 - 2 * s2 + s_swing)
-        + 0.5 * (-2 * s3 + 3 * s2)
-        + m * (s3 - s2)
-    )
-    xy_swing = stride * hermite[:, None]
-    # lift off fast (sine rise, no scuffing), touch down softly (cosine descent)
-    rise = jnp.sin(jnp.pi * s_swing)
-    descend = 0.5 * (1.0 + jnp.cos(2.0 * jnp.pi * (s_swing - 0.5)))
-    z_swing = params.step_height_m * jnp.where(s_swing <= 0.5, rise, descend)
+    g = _smoothstep((s_swing - SWING_XY_START) / (SWING_XY_END - SWING_XY_START))
+    g_swing = g_from + (g_to - g_from) * g[:, None]
+    now = travel(jnp.broadcast_to(t_gait, (4,)))
+    xy_stance = g_stance - now
+    xy_swing = g_swing - now
+    # height above level ground: a fast sine rise from the stance target
+    # (STANCE_DEPTH_M below the ground) to the apex, then a descent that
+    # meets the ground at s = 1 with a small downward speed TOUCHDOWN_SPEED;
+    # after touchdown the foot presses on to STANCE_DEPTH_M below the ground
+    # over PRESS_S (cubic, continuous in position and velocity).
+    apex = SWING_APEX
+    h = params.step_height_m
+    depth = STANCE_DEPTH_M
+    rise = -depth + (h + depth) * jnp.sin(0.5 * jnp.pi * jnp.clip(s_swing / apex, 0.0, 1.0))
+    x = jnp.clip((s_swing - apex) / (1.0 - apex), 0.0, 1.0)
+    m_end = -TOUCHDOWN_SPEED * (1.0 - apex) * swing_s
+    descend = h * (2 * x**3 - 3 * x**2 + 1) + m_end * (x**3 - x**2)
+    z_swing = jnp.where(s_swing <= apex, rise, descend)
+    t_since_touchdown = (phase - swing) * cycle
+    # legs standing since before the gait started are already pressed in
+    pressed = ~started | (t_since_touchdown >= t_gait - 1e-6)
+    u = jnp.clip(t_since_touchdown / PRESS_S, 0.0, 1.0)
+    m_press = -TOUCHDOWN_SPEED * PRESS_S
+    z_stance = m_press * (u**3 - 2 * u**2 + u) - depth * (-2 * u**3 + 3 * u**2)
+    z_stance = jnp.where(pressed, -depth, z_stance)
     xy = jnp.where(stance[:, None], xy_stance, xy_swing)
-    # stance feet aim slightly below the ground so that a foot always reaches it
-    z = jnp.where(stance, 0.0, z_swing) - STANCE_DEPTH_M
+    z = jnp.where(stance, z_stance, z_swing)
     shift = _com_shift(params, t_gait)
     pos = nominal + jnp.concatenate([xy - shift[None, :], z[:, None]], -1)
     # load share: fade out before lift-off, fade in after touchdown
     t_to_liftoff = (1.0 - phase) * cycle
-    t_since_touchdown = (phase - swing) * cycle
     fade_out = jnp.minimum(FADE_OUT_S, 0.4 * (1.0 - swing) * cycle)
-    load = jnp.clip(t_to_liftoff / fade_out, 0.0, 1.0) * jnp.clip(
-        t_since_touchdown / FADE_IN_S, 0.0, 1.0
-    )
+    # the first lift-offs after the start fade out from the start on
+    fade_out = jnp.maximum(jnp.minimum(fade_out, t_gait + t_to_liftoff), 1e-3)
+    # (feet standing since before the start carry their share from the start)
+    fade_in = jnp.where(pressed, 1.0, jnp.clip(t_since_touchdown / FADE_IN_S, 0.0, 1.0))
+    load = jnp.clip(t_to_liftoff / fade_out, 0.0, 1.0) * fade_in
     load = jnp.where(started, load, 1.0)
     load = jnp.where(stance, jnp.maximum(load, 0.02), 0.0)
-    return pos, stance, load, shift, ramp
+    # the controller references a swing foot's height to the ground (true
+    # trunk height) rather than to the trunk: weight 0 at lift-off, 1 from the
+    # apex on, back to 0 over the press after touchdown
+    ground_weight = jnp.where(
+        stance,
+        jnp.where(pressed, 0.0, 1.0 - _smoothstep(u)),
+        _smoothstep(s_swing / apex),
+    )
+    # swing feet that must stay put in W horizontally (lifting, descending)
+    lock = ~stance & ((s_swing < SWING_XY_START) | (s_swing > SWING_XY_END))
+    # stance feet fading out before lift-off: 0 (full load) -> 1 (lift-off)
+    unload = jnp.where(stance & started, 1.0 - jnp.clip(t_to_liftoff / fade_out, 0.0, 1.0), 0.0)
+    extra = (ground_weight, lock.astype(jnp.float32), jnp.where(stance, 0.0, s_swing), unload)
+    return pos, stance, load, shift, ramp, extra
 
 
 def gait_reference(params: GaitParams, t: jax.Array) -> GaitRef:
@@ -276,10 +347,23 @@ def gait_reference(params: GaitParams, t: jax.Array) -> GaitRef:
     t = jnp.asarray(t, jnp.float32)
 
     def pos_and_shift(tt):
-        pos, _, _, shift, _ = _feet(params, tt)
+        pos, _, _, shift, _, _ = _feet(params, tt)
         return pos, shift
 
     (pos, shift), (vel, shift_vel) = jax.jvp(pos_and_shift, (t,), (jnp.ones_like(t),))
-    _, stance, load, _, ramp = _feet(params, t)
+    _, stance, load, _, ramp, (ground_weight, lock, swing_s, unload) = _feet(params, t)
     base_vel = ramp * params.vel_cmd_b + shift_vel
-    return GaitRef(pos, vel, stance, load, shift, shift_vel, base_vel, ramp * params.yaw_rate)
+    return GaitRef(
+        pos,
+        vel,
+        stance,
+        load,
+        shift,
+        shift_vel,
+        base_vel,
+        ramp * params.yaw_rate,
+        ground_weight,
+        lock,
+        swing_s,
+        unload,
+    )
