@@ -33,7 +33,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "rollouts and writes OUT/report.md with figures. Rerun to resume.",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    p.add_argument("--train-rollouts", type=_positive_int, default=24)
+    p.add_argument("--train-rollouts", type=_positive_int, default=16)
     p.add_argument("--test-rollouts", type=_positive_int, default=8)
     p.add_argument("--seconds", type=_positive_float, default=10.0, help="rollout length")
     p.add_argument("--tune-steps", type=_positive_int, default=150)

@@ -22,7 +22,7 @@ import numpy as np
 from jaxslip import data
 
 DEFAULTS = {
-    "train_rollouts": 24,
+    "train_rollouts": 16,
     "test_rollouts": 8,
     "seconds": 10.0,
     "batch": 8,

@@ -89,8 +89,9 @@ def test_trot_multi_slips_on_front_legs(batch_run):
     per_leg = slip.sum(0)
     assert per_leg[0] > 50 and per_leg[1] > 50, per_leg
     assert per_leg[:2].sum() >= 0.8 * per_leg.sum(), per_leg
-    # the hind legs never reach the slab
-    assert np.all(out["foot_mu"][1, :, 2:] > 0.5)
+    # the hind legs do not reach the slab within the preset's duration
+    n = int(scenarios.DEFAULT_SECONDS["trot-multi"] * 1000)
+    assert np.all(out["foot_mu"][1, :n, 2:] > 0.5), np.argmax(out["foot_mu"][1, :, 2:] < 0.5, 0)
 
 
 def test_uniform_ground_trot_has_few_slip_labels(batch_run):

@@ -4,7 +4,8 @@ A scenario turns (seed, rollout index) into one rollout's ``RolloutParams``.
 Each rollout's key is ``fold_in(PRNGKey(seed), index)``, so rollout i is the
 same whatever the batch size, chunking or number of devices.
 
-Presets (robot starts at the origin heading +x, ground mu 1.0, ice mu 0.08):
+Presets (robot starts at the origin heading +x, ground mu 1.0, ice mu 0.08 for
+crawl and 0.03 for trot, see ``TROT_ICE_MU``):
 
 * ``crawl-one``: crawl at 0.02 m/s; an ice slab ahead of LF only: LF lands on
   it at its first step and slides (mainly along y, pushed by the trunk
@@ -30,7 +31,16 @@ import numpy as np
 from jaxslip.model import controller, gait, sensors, simulate, terrain
 
 ICE_MU = 0.08
+# Trot presets use the low end of the ice range: with the walking controller's
+# clean touchdowns, a steady trot on mu 0.08 asks less tangential force of its
+# stance feet than the ice gives (measured 2026-12-12: LF 0 ms of slip on the
+# trot-one slab at mu 0.08, 306 ms at mu 0.03), so nothing would slip.
+TROT_ICE_MU = 0.03
 GROUND_MU = 1.0
+# x range of the trot presets' slab [m]: the front feet (x 0.37 at start) are on
+# it from about 2.3 s to 4.4 s at 0.2 m/s; the hind feet (x -0.37) reach it only
+# after about 6 s, past the preset's 5.5 s.
+TROT_SLAB_X = (0.68, 1.05)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,9 +95,9 @@ def _preset_layout(name: str) -> _Layout:
     feet = _feet_x0()  # nominal feet in B = W at start
     band = 0.15  # half width of a leg's track [m]
 
-    def track(leg, x_lo, x_hi):
+    def track(leg, x_lo, x_hi, mu=ICE_MU):
         y = feet[leg, 1]
-        return ((x_lo, y - band), (x_hi, y + band), ICE_MU)
+        return ((x_lo, y - band), (x_hi, y + band), mu)
 
     if name == "crawl-one":
         p = gait.default_params("crawl", 0.02)
@@ -105,10 +115,19 @@ def _preset_layout(name: str) -> _Layout:
         return _Layout(p, terrain.with_patches(GROUND_MU, patches))
     if name == "trot-one":
         p = gait.default_params("trot", 0.2)
-        return _Layout(p, terrain.with_patches(GROUND_MU, [track(0, 0.55, 1.05)]))
+        return _Layout(
+            p,
+            terrain.with_patches(
+                GROUND_MU, [track(0, TROT_SLAB_X[0], TROT_SLAB_X[1], TROT_ICE_MU)]
+            ),
+        )
     if name == "trot-multi":
         p = gait.default_params("trot", 0.2)
-        slab = ((0.55, feet[1, 1] - band), (1.05, feet[0, 1] + band), ICE_MU)
+        slab = (
+            (TROT_SLAB_X[0], feet[1, 1] - band),
+            (TROT_SLAB_X[1], feet[0, 1] + band),
+            TROT_ICE_MU,
+        )
         return _Layout(p, terrain.with_patches(GROUND_MU, [slab]))
     raise ValueError(f"unknown preset {name!r}")
 
