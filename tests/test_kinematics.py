@@ -75,3 +75,11 @@ def test_any_batch_shape_jit_vmap(batch, mujoco_reference):
     np.testing.assert_allclose(np.asarray(p).reshape(n, 4, 3), pos[:n], atol=2e-6)
     pv = jax.vmap(kinematics.foot_positions)(q[:4].astype(np.float32))
     np.testing.assert_allclose(np.asarray(pv), pos[:4], atol=2e-6)
+
+
+def test_solve3_matches_numpy(rng):
+    a = rng.normal(size=(50, 3, 3)) + 3 * np.eye(3)
+    b = rng.normal(size=(50, 3))
+    with jax.enable_x64(True):
+        x = np.asarray(kinematics.solve3(jnp.asarray(a), jnp.asarray(b)))
+    np.testing.assert_allclose(x, np.linalg.solve(a, b[..., None])[..., 0], rtol=1e-10, atol=1e-12)

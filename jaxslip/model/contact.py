@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslip.model import hyq
-from jaxslip.model.kinematics import LegChain, leg_chain
+from jaxslip.model.kinematics import LegChain, leg_chain, solve3
 
 __all__ = ["estimate_contact", "estimate_grf", "leg_bias_torques"]
 
@@ -163,13 +163,14 @@ def _solve_grf(jac: jax.Array, residual: jax.Array) -> jax.Array:
     """F = -(J^T)^{-1} r for one leg; jac (3, 3), residual (3,). See ``estimate_grf``."""
     eye = jnp.eye(3, dtype=jac.dtype)
     norm2 = jnp.sum(jac * jac)
-    regular = jnp.abs(jnp.linalg.det(jac)) > _RCOND * norm2**1.5
+    det = jnp.dot(jac[0], jnp.cross(jac[1], jac[2]))  # no LAPACK (see kinematics.solve3)
+    regular = jnp.abs(det) > _RCOND * norm2**1.5
     # Solve with a harmless matrix where J is near-singular, so that neither the
     # value nor the gradient of the branch not taken is inf/NaN.
     safe = jnp.where(regular, jac, jnp.sqrt(norm2 / 3.0) * eye)
-    exact = jnp.linalg.solve(safe.T, residual)
+    exact = solve3(safe.T, residual)
     damping = jnp.sqrt(jnp.finfo(jac.dtype).eps) * norm2
-    damped = jnp.linalg.solve(jac @ jac.T + damping * eye, jac @ residual)
+    damped = solve3(jac @ jac.T + damping * eye, jac @ residual)
     return -jnp.where(regular, exact, damped)
 
 
@@ -181,7 +182,7 @@ def estimate_grf(
     Thesis eq. 4.2.7 with zero joint accelerations and the trunk treated as
     fixed: F_i = -(J_i(q_i)^T)^{-1} (tau_i - h_i(q, qd)).
 
-    J_i^T F_i = -(tau_i - h_i) is solved by LU (no explicit inverse), exact
+    J_i^T F_i = -(tau_i - h_i) is solved in closed form (``kinematics.solve3``), exact
     to rounding. J_i is singular only when the foot lies on the HAA axis (leg
     folded up to trunk height: within the joint limits, never in stance), where
     the force along one direction produces no torque and cannot be observed.

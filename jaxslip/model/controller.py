@@ -189,10 +189,10 @@ def inverse_kinematics(
     def newton(q, _):
         err = foot_pos_b - kinematics.foot_positions(q)
         jac = kinematics.leg_jacobians(q)
-        dq = jnp.linalg.solve(
+        dq = kinematics.solve3(
             jac.transpose(0, 2, 1) @ jac + 1e-6 * jnp.eye(3),
-            jnp.einsum("lji,lj->li", jac, err)[..., None],
-        )[..., 0]
+            jnp.einsum("lji,lj->li", jac, err),
+        )
         return jnp.clip(q + dq.reshape(12), lo, hi), None
 
     q, _ = jax.lax.scan(newton, q_init, None, length=iterations)
@@ -294,7 +294,7 @@ def control(
     foot_vel_des_b = ref.foot_vel_des_b @ rot_hb
     q_des = inverse_kinematics(foot_pos_des_b, state.q_des)
     jac_des = kinematics.leg_jacobians(q_des)
-    qd_plan = jnp.linalg.solve(jac_des, foot_vel_des_b[..., None])[..., 0].reshape(12)
+    qd_plan = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
     swing = ~ref.stance  # (4,)
 
     # Swing legs track the planned foot velocity relative to the ground, i.e.
@@ -311,7 +311,7 @@ def control(
         robot.base_angvel_b[None, :], foot_pos_des_b
     )
     foot_vel_des_b = jnp.where(swing[:, None], foot_vel_match_b, foot_vel_des_b)
-    qd_des = jnp.linalg.solve(jac_des, foot_vel_des_b[..., None])[..., 0].reshape(12)
+    qd_des = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
     tau_pd = params.kp_joint * (q_des - robot.q) + params.kd_joint * (qd_des - robot.qd)
 
     # swing legs: inertia feed-forward of the planned joint acceleration

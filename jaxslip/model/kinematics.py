@@ -171,3 +171,27 @@ def foot_velocities(q: jax.Array, qd: jax.Array) -> jax.Array:
     jac = leg_jacobians(q)
     qd = jnp.asarray(qd, dtype=jac.dtype).reshape(qd.shape[:-1] + (4, 3))
     return jnp.einsum("...ij,...j->...i", jac, qd)
+
+
+def solve3(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Solves a x = b for 3x3 systems in closed form (adjugate / determinant).
+
+    Elementwise arithmetic only, so batches of tiny systems vectorise on any
+    backend and never reach LAPACK: on 2-core CPUs jaxlib's batched LAPACK
+    kernels (``ParallelBatchMap``) were seen to deadlock XLA's thread pool
+    for large batches (e.g. the contact estimate over a whole dataset).
+
+    Args:
+      a: (..., 3, 3) matrices, assumed well conditioned.
+      b: (..., 3) right-hand sides.
+
+    Returns:
+      (..., 3) x.
+    """
+    c0 = jnp.cross(a[..., 1, :], a[..., 2, :])
+    c1 = jnp.cross(a[..., 2, :], a[..., 0, :])
+    c2 = jnp.cross(a[..., 0, :], a[..., 1, :])
+    det = jnp.sum(a[..., 0, :] * c0, axis=-1)
+    # inverse = [c0, c1, c2]^T / det (columns of the adjugate)
+    x = c0 * b[..., 0:1] + c1 * b[..., 1:2] + c2 * b[..., 2:3]
+    return x / det[..., None]
