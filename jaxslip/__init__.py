@@ -18,19 +18,6 @@ Conventions used in every module (names say frame and unit):
 * Time is the leading axis of a log, rollouts lead a dataset: (N, T, ...).
 """
 
-import os as _os
-
 __version__ = "0.1.0"
-
-# XLA's CPU backend can wedge forever in block_until_ready (all worker threads
-# idle in the Eigen pool) on vmapped graphs; seen here on 2-core machines in MJX
-# rollouts and the contact estimate. Single-threaded Eigen avoids it (see
-# PyAutoLabs/PyAutoFit#1530: 0 hangs in 12 runs vs 14 in 16). It must be set
-# before JAX starts its CPU backend, i.e. before the first JAX computation; it
-# does not affect GPU backends. Set JAXSLIP_KEEP_XLA_FLAGS=1 to opt out.
-if not _os.environ.get("JAXSLIP_KEEP_XLA_FLAGS"):
-    _flags = _os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_multi_thread_eigen" not in _flags:
-        _os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_multi_thread_eigen=false").strip()
 
 __all__ = ["__version__"]

@@ -4,8 +4,6 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-import jaxslip  # noqa: E402,F401  (sets the XLA CPU threading workaround before JAX starts)
-
 
 @pytest.fixture
 def rng():

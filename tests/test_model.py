@@ -58,7 +58,8 @@ def test_inertial_numbers_match_urdf(model):
     root = ET.parse(URDF).getroot()
     links = {link.get("name"): link for link in root.findall("link")}
     for name in ["trunk"] + [
-        f"{leg}_{part}" for leg in ("lf", "rf", "lh", "rh")
+        f"{leg}_{part}"
+        for leg in ("lf", "rf", "lh", "rh")
         for part in ("hipassembly", "upperleg", "lowerleg")
     ]:
         inertial = links[name].find("inertial")
