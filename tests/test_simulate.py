@@ -40,6 +40,8 @@ def batch_run(mx):
         ctrl=trot_flat.ctrl._replace(
             kp_joint=jnp.float32(0.0),
             kd_joint=jnp.float32(0.5),
+            kp_joint_stance=jnp.float32(0.0),
+            kd_joint_stance=jnp.float32(0.5),
             mass_kg=jnp.float32(0.0),
             kp_height=jnp.float32(0.0),
             kd_height=jnp.float32(0.0),

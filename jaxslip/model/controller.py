@@ -57,8 +57,10 @@ class RobotState(NamedTuple):
 class ControllerParams(NamedTuple):
     """Controller gains (arrays; may be randomised per rollout)."""
 
-    kp_joint: jax.Array  # joint PD stiffness [Nm/rad]
-    kd_joint: jax.Array  # joint PD damping [Nm s/rad]
+    kp_joint: jax.Array  # joint PD stiffness in swing [Nm/rad]
+    kd_joint: jax.Array  # joint PD damping in swing [Nm s/rad]
+    kp_joint_stance: jax.Array  # joint PD stiffness of a loaded stance leg [Nm/rad]
+    kd_joint_stance: jax.Array  # joint PD damping of a loaded stance leg [Nm s/rad]
     kp_height: jax.Array  # trunk height [N/m]
     kd_height: jax.Array  # trunk vertical velocity [N s/m]
     kd_vel_xy: jax.Array  # trunk horizontal velocity [N s/m]
@@ -107,7 +109,15 @@ OFFSET_DECAY_SWING_S = 0.03
 
 
 def default_params() -> ControllerParams:
-    """Gains that walk HyQ in crawl and trot (joint PD Kp 300 / Kd 8)."""
+    """Gains that walk HyQ in crawl and trot.
+
+    Joint PD Kp 300 / Kd 8 in swing; a loaded stance leg is compliant (Kp 30 /
+    Kd 4) and the trunk controller's forces carry the robot, so that a foot
+    on ice that cannot take its force slides away from its target, as on
+    HyQ under RCF. ``experiments/stance_gains.py`` measured the choice: with
+    stiff stance legs the signals of the thesis detector do not separate
+    slipping from gripping feet at all (AUC of ΔV̄ 0.51).
+    """
     model = hyq.hyq_model()
     mass = float(model.body_mass.sum())
     com = gait._nominal_com_b()
@@ -115,9 +125,11 @@ def default_params() -> ControllerParams:
     return ControllerParams(
         kp_joint=f32(300.0),
         kd_joint=f32(8.0),
+        kp_joint_stance=f32(30.0),
+        kd_joint_stance=f32(4.0),
         kp_height=f32(4000.0),
         kd_height=f32(400.0),
-        kd_vel_xy=f32(300.0),
+        kd_vel_xy=f32(2000.0),
         kp_attitude=f32(1500.0),
         kd_angvel=f32(150.0),
         mu_assumed=f32(0.5),
@@ -312,7 +324,12 @@ def control(
     )
     foot_vel_des_b = jnp.where(swing[:, None], foot_vel_match_b, foot_vel_des_b)
     qd_des = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
-    tau_pd = params.kp_joint * (q_des - robot.q) + params.kd_joint * (qd_des - robot.qd)
+    # Stance legs blend to their own (lower) impedance with the planned load
+    # share, as in RCF where the trunk controller's forces carry the robot.
+    w_stance = jnp.repeat(ref.load, 3)
+    kp = params.kp_joint + w_stance * (params.kp_joint_stance - params.kp_joint)
+    kd = params.kd_joint + w_stance * (params.kd_joint_stance - params.kd_joint)
+    tau_pd = kp * (q_des - robot.q) + kd * (qd_des - robot.qd)
 
     # swing legs: inertia feed-forward of the planned joint acceleration
     # (finite difference of the planned joint velocities; bounded so that a
