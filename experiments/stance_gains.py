@@ -138,7 +138,9 @@ def main() -> None:
         f = lambda x: jnp.full((r,), x, jnp.float32)  # noqa: E731
         parts.append(
             base._replace(
-                ctrl=base.ctrl._replace(kp_joint_stance=f(kp), kd_joint_stance=f(kd), kd_vel_xy=f(kv))
+                ctrl=base.ctrl._replace(
+                    kp_joint_stance=f(kp), kd_joint_stance=f(kd), kd_vel_xy=f(kv)
+                )
             )
         )
     params = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
@@ -154,7 +156,10 @@ def main() -> None:
         res = evaluate(out, slice(i * r, (i + 1) * r))
         res.update(label=label, kp_stance=kp, kd_stance=kd, kd_vel_xy=kv)
         v = out["valid"][i * r : (i + 1) * r]
-        res.update(valid_trot=f"{v[trot].sum()}/{trot.sum()}", valid_crawl=f"{v[~trot].sum()}/{(~trot).sum()}")
+        res.update(
+            valid_trot=f"{v[trot].sum()}/{trot.sum()}",
+            valid_crawl=f"{v[~trot].sum()}/{(~trot).sum()}",
+        )
         results["settings"].append(res)
         print(json.dumps(res), flush=True)
     path = pathlib.Path(args.out)

@@ -214,7 +214,8 @@ def rollout_params(
       indices: (B,) global rollout indices.
       seconds: rollout duration (``random`` places patches along the path
         travelled in that time); default ``DEFAULT_SECONDS``.
-      noise_scale: presets: multiplies the default sensor noise levels.
+      noise_scale: multiplies the sensor noise levels (presets: the defaults;
+        ``random``: the per-rollout draws, so 1 is the training distribution).
       ranges: ``random`` only: the distribution.
 
     Returns:
@@ -231,6 +232,7 @@ def rollout_params(
         g, t, noise, yaw0 = jax.vmap(lambda kk: _random_rollout(kk, ranges, seconds))(
             jax.vmap(lambda kk: jax.random.fold_in(kk, 1))(keys)
         )
+        noise = jax.tree.map(lambda x: x * jnp.float32(noise_scale), noise)
         xy0 = jnp.zeros((n, 2), jnp.float32)
     else:
         layout = _preset_layout(scenario)
