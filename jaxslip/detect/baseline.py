@@ -19,6 +19,8 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from jaxslip import rotations
+
 GRAVITY_W = (0.0, 0.0, -9.81)  # gravity acceleration in W [m/s^2]
 MIN_STANCE_LEGS = 3
 
@@ -183,13 +185,6 @@ def multi_leg_world(
     return MultiLegResult(slip, speed, base_vel_w)
 
 
-def quat_to_rotmat(quat_wxyz: jax.Array) -> jax.Array:
-    """Rotation matrices (..., 3, 3) from unit quaternions (..., 4) in (w, x, y, z) order."""
-    q = quat_wxyz / jnp.linalg.norm(quat_wxyz, axis=-1, keepdims=True)
-    w, x, y, z = (q[..., i] for i in range(4))
-    rows = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-    return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
+#: Rotation matrices (..., 3, 3) from unit quaternions (..., 4) in (w, x, y, z)
+#: order; the one implementation is ``jaxslip.rotations.quat_to_mat``.
+quat_to_rotmat = rotations.quat_to_mat

@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxslip import rotations
 from jaxslip.model import gait, hyq, kinematics
 
 
@@ -144,48 +145,49 @@ def init_state(q: jax.Array) -> ControllerState:
     return ControllerState(q_des=q, qd_plan=jnp.zeros_like(q), foot_offset_h=jnp.zeros((4, 2)))
 
 
-def leg_inertia(q: jax.Array) -> jax.Array:
-    """Joint-space inertia of each leg with the trunk held fixed, (4, 3, 3) [kg m^2].
+def leg_inertia(q: jax.Array, kin: kinematics.LegKinematics | None = None) -> jax.Array:
+    """Joint-space inertia of each leg with the trunk held fixed, (..., 4, 3, 3) [kg m^2].
 
     The legs' diagonal blocks of the whole-body mass matrix:
-    sum over links of m Jv^T Jv + Jw^T I_B Jw (link COM Jacobians in B).
+    sum over links of m Jv^T Jv + Jw^T I_B Jw (link COM Jacobians in B, from
+    the joint axes: Jv[:, j] = a_j x (c_k - p_j) and Jw[:, j] = a_j for the
+    joints j <= k that move link k).
+
+    Args:
+      q: (..., 12) joint angles [rad].
+      kin: ``kinematics.leg_kinematics(q)`` if already computed.
     """
+    kin = kinematics.leg_kinematics(q) if kin is None else kin
     chain = kinematics.leg_chain()
-
-    def one(q_leg, leg):
-        def coms(ql):
-            rots, poss = kinematics.leg_link_frames(ql, leg)
-            return poss + jnp.einsum("kij,kj->ki", rots, jnp.asarray(chain.com[leg], ql.dtype))
-
-        jv = jax.jacfwd(coms)(q_leg)  # (3 links, 3, 3 joints)
-        rots, _ = kinematics.leg_link_frames(q_leg, leg)
-        axes_b = jnp.einsum("kij,kj->ki", rots, jnp.asarray(chain.joint_axis[leg], q_leg.dtype))
-        mask = jnp.asarray(np.tril(np.ones((3, 3))), q_leg.dtype)  # link k moves with joints <= k
-        jw = axes_b.T[None, :, :] * mask[:, None, :]  # (link, 3, joint)
-        inertia_b = rots @ jnp.asarray(chain.inertia[leg], q_leg.dtype) @ rots.transpose(0, 2, 1)
-        mass = jnp.asarray(chain.mass[leg], q_leg.dtype)
-        m_lin = jnp.einsum("k,kai,kaj->ij", mass, jv, jv)
-        m_rot = jnp.einsum("kai,kab,kbj->ij", jw, inertia_b, jw)
-        return m_lin + m_rot
-
-    q_legs = q.reshape(4, 3)
-    return jnp.stack([one(q_legs[i], i) for i in range(4)])
+    dtype = kin.foot_pos.dtype
+    rots = kin.link_rot  # (..., leg, link, 3, 3)
+    com_b = kin.link_pos + jnp.einsum("...lkij,lkj->...lki", rots, jnp.asarray(chain.com, dtype))
+    # mask[k, j]: link k moves with the joints j <= k
+    mask = jnp.asarray(np.tril(np.ones((3, 3))), dtype)
+    axes = kin.axis_b[..., None, :, :]  # (..., leg, 1, joint, 3)
+    # (..., leg, link, joint, 3)
+    lever = com_b[..., :, :, None, :] - kin.link_pos[..., :, None, :, :]
+    jv = jnp.cross(axes, lever) * mask[:, :, None]
+    jw = axes * mask[:, :, None]
+    inertia_b = rots @ jnp.asarray(chain.inertia, dtype) @ jnp.swapaxes(rots, -1, -2)
+    mass = jnp.asarray(chain.mass, dtype)
+    m_lin = jnp.einsum("lk,...lkia,...lkja->...lij", mass, jv, jv)
+    m_rot = jnp.einsum("...lkia,...lkab,...lkjb->...lij", jw, inertia_b, jw)
+    return m_lin + m_rot
 
 
-def quat_to_mat(quat: jax.Array) -> jax.Array:
-    """Rotation matrix (3, 3) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = quat / jnp.linalg.norm(quat)
-    return jnp.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+#: Rotation matrix of a unit quaternion (w, x, y, z); ``jaxslip.rotations.quat_to_mat``.
+quat_to_mat = rotations.quat_to_mat
 
 
 def _skew(v: jax.Array) -> jax.Array:
-    return jnp.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    """Cross-product matrices (..., 3, 3) of vectors v (..., 3), so that S(v) u = v x u."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    zero = jnp.zeros_like(x)
+    return jnp.stack(
+        [jnp.stack([zero, -z, y], -1), jnp.stack([z, zero, -x], -1), jnp.stack([-y, x, zero], -1)],
+        -2,
+    )
 
 
 def inverse_kinematics(
@@ -194,13 +196,16 @@ def inverse_kinematics(
     """Joint angles (12,) that put the feet at ``foot_pos_b`` (4, 3) in B.
 
     Damped Newton iterations on the exact leg kinematics, warm-started from
-    ``q_init`` (the previous solution), clipped to the joint limits.
+    ``q_init`` (the previous solution), clipped to the joint limits. Each
+    iteration evaluates the legs' kinematics once (feet and Jacobians
+    together, ``kinematics.leg_kinematics``).
     """
     lo, hi = (jnp.asarray(v, jnp.float32) for v in hyq.joint_limits())
 
     def newton(q, _):
-        err = foot_pos_b - kinematics.foot_positions(q)
-        jac = kinematics.leg_jacobians(q)
+        kin = kinematics.leg_kinematics(q)
+        err = foot_pos_b - kin.foot_pos
+        jac = kin.jac
         dq = kinematics.solve3(
             jac.transpose(0, 2, 1) @ jac + 1e-6 * jnp.eye(3),
             jnp.einsum("lji,lj->li", jac, err),
@@ -218,7 +223,10 @@ def distribute_wrench(
 
     Minimises sum_i |f_i|^2 / load_i subject to sum f_i = F and
     sum r_i x f_i = M (regularised), then clips each force into the friction
-    cone |f_t| <= mu f_z, f_z >= 0.
+    cone |f_t| <= mu f_z, f_z >= 0. The 6x6 normal equations are symmetric
+    positive definite (the 1e-3 regularisation keeps them so without stance
+    feet) and are solved by an unrolled Cholesky factorisation
+    (``kinematics.solve_spd``).
 
     Args:
       wrench_w: (6,) desired force and moment about the CoM, in W [N, Nm].
@@ -226,12 +234,11 @@ def distribute_wrench(
       load: (4,) stance weights in [0, 1] (0: swing, no force).
       mu: () friction coefficient assumed.
     """
-    a = jnp.concatenate(
-        [jnp.tile(jnp.eye(3), (1, 4)), jnp.concatenate([_skew(r) for r in lever_w], 1)], 0
-    )  # (6, 12)
+    moment_rows = _skew(lever_w).transpose(1, 0, 2).reshape(3, 12)  # [skew(r_0) ... skew(r_3)]
+    a = jnp.concatenate([jnp.tile(jnp.eye(3), (1, 4)), moment_rows], 0)  # (6, 12)
     w = jnp.repeat(load, 3)
     awat = (a * w[None, :]) @ a.T + 1e-3 * jnp.eye(6)
-    f = (w[:, None] * a.T) @ jnp.linalg.solve(awat, wrench_w)
+    f = (w[:, None] * a.T) @ kinematics.solve_spd(awat, wrench_w)
     f = f.reshape(4, 3)
     fz = jnp.maximum(f[:, 2], 0.0)
     ft = f[:, :2]
@@ -246,6 +253,7 @@ def control(
     robot: RobotState,
     ref: gait.GaitRef,
     base_height_des_m: jax.Array,
+    kin: kinematics.LegKinematics | None = None,
 ) -> tuple[ControllerState, Command]:
     """One control step: torques for the planner's reference.
 
@@ -255,10 +263,14 @@ def control(
       robot: true robot state.
       ref: planner output at this instant.
       base_height_des_m: desired trunk height above the ground [m].
+      kin: ``kinematics.leg_kinematics(robot.q)`` if the caller has it
+        (``simulate.step`` shares it with the labels); computed otherwise.
 
     Returns:
       (new controller state, command).
     """
+    kin = kinematics.leg_kinematics(robot.q) if kin is None else kin
+    feet_b = kin.foot_pos
     rot = quat_to_mat(robot.base_quat_w)
     yaw = jnp.arctan2(rot[1, 0], rot[0, 0])
     cy, sy = jnp.cos(yaw), jnp.sin(yaw)
@@ -284,7 +296,7 @@ def control(
     # foot is unloaded before lift-off its target moves onto the foot itself,
     # so that the joint PD does not drag a lightly loaded foot (lift-off
     # scuffs); in mid-swing (foot in the air) the offset decays.
-    feet_h = kinematics.foot_positions(robot.q) @ rot_hb.T
+    feet_h = feet_b @ rot_hb.T
     release = (feet_h[:, :2] - ref.foot_pos_des_b[:, :2]) - state.foot_offset_h
     stance_offset = (
         state.foot_offset_h * (1.0 - dt / OFFSET_DECAY_STANCE_S)
@@ -335,19 +347,15 @@ def control(
     # (finite difference of the planned joint velocities; bounded so that a
     # phase jump cannot kick the leg)
     qdd_plan = jnp.clip((qd_plan - state.qd_plan) / hyq.TIMESTEP_S, -QDD_MAX, QDD_MAX)
-    tau_inertia = jnp.einsum("lij,lj->li", leg_inertia(robot.q), qdd_plan.reshape(4, 3))
+    tau_inertia = jnp.einsum("lij,lj->li", leg_inertia(robot.q, kin), qdd_plan.reshape(4, 3))
     free = swing & ~robot.contact
     tau_inertia = jnp.where(free[:, None], tau_inertia, 0.0).reshape(12)
 
     # trunk wrench in W
     vel_des_w = rot_yaw @ jnp.concatenate([ref.base_vel_des_b, jnp.zeros(1)])
     att_err = 0.5 * jnp.array(
-        [
-            (rot_yaw.T @ rot)[2, 1] - (rot_yaw.T @ rot)[1, 2],
-            (rot_yaw.T @ rot)[0, 2] - (rot_yaw.T @ rot)[2, 0],
-            0.0,
-        ]
-    )
+        [rot_hb[2, 1] - rot_hb[1, 2], rot_hb[0, 2] - rot_hb[2, 0], 0.0]
+    )  # roll and pitch of B in H
     att_err_w = rot_yaw @ att_err
     gravity = 9.81
     force = jnp.array(
@@ -361,15 +369,13 @@ def control(
     )
     omega_des_w = jnp.array([0.0, 0.0, ref.yaw_rate_des])
     moment = -params.kp_attitude * att_err_w - params.kd_angvel * (omega_w - omega_des_w)
-    feet_b = kinematics.foot_positions(robot.q)
     lever_w = (feet_b - params.com_b[None, :]) @ rot.T
     # support only from feet that are planned in stance and touch the ground: a
     # late foot pushed down before touchdown would hit the ground at speed
     load = ref.load * robot.contact
     f_w = distribute_wrench(jnp.concatenate([force, moment]), lever_w, load, params.mu_assumed)
     f_b = f_w @ rot  # rows: R^T f_i
-    jac = kinematics.leg_jacobians(robot.q)
-    tau_ff = -jnp.einsum("lji,lj->li", jac, f_b).reshape(12)
+    tau_ff = -jnp.einsum("lji,lj->li", kin.jac, f_b).reshape(12)
 
     tau = tau_pd + robot.bias_legs + tau_ff + tau_inertia
     tau = jnp.clip(tau, -hyq.TORQUE_LIMIT_NM, hyq.TORQUE_LIMIT_NM)

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxslip import rotations
 from jaxslip.model import hyq
 
 
@@ -43,17 +44,6 @@ class LegChain(NamedTuple):
     inertia: np.ndarray
 
 
-def _quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    w, x, y, z = quat / np.linalg.norm(quat)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
 @functools.cache
 def leg_chain() -> LegChain:
     """Reads the legs' kinematic and inertial parameters from the shipped MJCF."""
@@ -67,11 +57,11 @@ def leg_chain() -> LegChain:
                 raise ValueError(f"joint {jnt.name} is not at its body origin")
             body = model.body(jnt.bodyid[0])
             pos.append(body.pos.copy())
-            rot.append(_quat_to_mat(body.quat))
+            rot.append(rotations.quat_to_mat(body.quat))
             axis.append(jnt.axis.copy())
             mass.append(body.mass[0])
             com.append(body.ipos.copy())
-            r_i = _quat_to_mat(body.iquat)
+            r_i = rotations.quat_to_mat(body.iquat)
             inertia.append(r_i @ np.diag(body.inertia) @ r_i.T)
         foot = model.site(site)
         if foot.bodyid[0] != jnt.bodyid[0]:
@@ -130,15 +120,89 @@ def leg_jacobian(q_leg: jax.Array, leg: int) -> jax.Array:
     return jax.jacfwd(leg_foot_position)(q_leg, leg)
 
 
-def _per_leg(fn, q: jax.Array) -> jax.Array:
-    """Applies fn(q_leg, leg) to each leg of q (..., 12) and stacks on axis -2/-3."""
+class LegKinematics(NamedTuple):
+    """The four legs' link frames, feet and foot Jacobians at one q, all in B.
+
+    Attributes:
+      link_rot: (..., 4, 3, 3, 3) rotations of the hip, upper- and lower-leg
+        frames (after their joint rotation), legs x links.
+      link_pos: (..., 4, 3, 3) origins of those frames, i.e. the joints HAA,
+        HFE, KFE [m].
+      axis_b: (..., 4, 3, 3) the joint axes (unit).
+      foot_pos: (..., 4, 3) foot sites x_f^b [m].
+      jac: (..., 4, 3, 3) foot Jacobians d x_f^b / d q_leg [m/rad].
+    """
+
+    link_rot: jax.Array
+    link_pos: jax.Array
+    axis_b: jax.Array
+    foot_pos: jax.Array
+    jac: jax.Array
+
+
+@functools.cache
+def _joint_skews() -> tuple[np.ndarray, np.ndarray]:
+    """Skew matrices K of the joint axes and K @ K, each (4, 3, 3, 3) (float64)."""
+    axis = leg_chain().joint_axis
+    k = np.zeros(axis.shape + (3,))
+    k[..., 0, 1], k[..., 0, 2] = -axis[..., 2], axis[..., 1]
+    k[..., 1, 0], k[..., 1, 2] = axis[..., 2], -axis[..., 0]
+    k[..., 2, 0], k[..., 2, 1] = -axis[..., 1], axis[..., 0]
+    return k, k @ k
+
+
+def _as_float(q: jax.Array) -> jax.Array:
     q = jnp.asarray(q)
-    if not jnp.issubdtype(q.dtype, jnp.floating):
-        q = q.astype(jnp.float32)
-    batch = q.shape[:-1]
-    q_legs = q.reshape(-1, 4, 3)
-    out = jnp.stack([jax.vmap(fn, in_axes=(0, None))(q_legs[:, i], i) for i in range(4)], axis=1)
-    return out.reshape(batch + out.shape[1:])
+    return q if jnp.issubdtype(q.dtype, jnp.floating) else q.astype(jnp.float32)
+
+
+def leg_kinematics(q: jax.Array) -> LegKinematics:
+    """Forward kinematics of all four legs at once, with the foot Jacobians.
+
+    The same chain as ``leg_link_frames`` (Rodrigues joint rotations), with
+    the legs on an array axis instead of unrolled, and the Jacobian's
+    columns from the joint axes (revolute joints at their body origins):
+    J_i[:, k] = a_k x (x_f - p_k), as MuJoCo's ``mj_jacSite``; equal to
+    ``leg_jacobian`` (forward-mode autodiff) up to round-off. One call gives
+    everything the controller and the labels need at one q.
+
+    Args:
+      q: (..., 12) joint angles [rad].
+
+    Returns:
+      ``LegKinematics`` in q's (floating) dtype.
+    """
+    q = _as_float(q)
+    dtype = q.dtype
+    chain = leg_chain()
+    q_legs = q.reshape(q.shape[:-1] + (4, 3))
+    k, k2 = (jnp.asarray(x, dtype) for x in _joint_skews())
+    s = jnp.sin(q_legs)[..., None, None]
+    c = jnp.cos(q_legs)[..., None, None]
+    joint_rot = jnp.eye(3, dtype=dtype) + s * k + (1.0 - c) * k2  # (..., 4, 3 joints, 3, 3)
+    axes = jnp.asarray(chain.joint_axis, dtype)
+    rots, poss, axes_b = [], [], []
+    for j in range(3):
+        body_pos = jnp.asarray(chain.body_pos[:, j], dtype)
+        body_rot = jnp.asarray(chain.body_rot[:, j], dtype)
+        if j == 0:  # the trunk frame is B itself
+            pos = jnp.broadcast_to(body_pos, q_legs.shape)
+            rot = body_rot @ joint_rot[..., 0, :, :]
+        else:
+            pos = pos + jnp.einsum("...ij,...j->...i", rot, body_pos)
+            rot = rot @ body_rot @ joint_rot[..., j, :, :]
+        rots.append(rot)
+        poss.append(pos)
+        axes_b.append(jnp.einsum("...ij,...j->...i", rot, axes[:, j]))
+    foot = pos + jnp.einsum("...ij,...j->...i", rot, jnp.asarray(chain.foot_pos, dtype))
+    jac = jnp.stack([jnp.cross(a, foot - p) for a, p in zip(axes_b, poss, strict=True)], -1)
+    return LegKinematics(
+        link_rot=jnp.stack(rots, -3),
+        link_pos=jnp.stack(poss, -2),
+        axis_b=jnp.stack(axes_b, -2),
+        foot_pos=foot,
+        jac=jac,
+    )
 
 
 def foot_positions(q: jax.Array) -> jax.Array:
@@ -150,25 +214,26 @@ def foot_positions(q: jax.Array) -> jax.Array:
     Returns:
       (..., 4, 3) x_f^b, foot-site positions in B [m] (SPEC §2).
     """
-    return _per_leg(leg_foot_position, q)
+    return leg_kinematics(q).foot_pos
 
 
 def leg_jacobians(q: jax.Array) -> jax.Array:
     """Per-leg foot Jacobians J_i(q_i) in B, shape (..., 4, 3, 3) [m/rad]."""
-    return _per_leg(leg_jacobian, q)
+    return leg_kinematics(q).jac
 
 
-def foot_velocities(q: jax.Array, qd: jax.Array) -> jax.Array:
+def foot_velocities(q: jax.Array, qd: jax.Array, kin: LegKinematics | None = None) -> jax.Array:
     """Foot velocities relative to the trunk, in B: x_f^b dot = J(q) q dot.
 
     Args:
       q: (..., 12) joint angles [rad].
       qd: (..., 12) joint velocities [rad/s].
+      kin: ``leg_kinematics(q)`` if already computed.
 
     Returns:
       (..., 4, 3) foot velocities in B [m/s] (SPEC §2).
     """
-    jac = leg_jacobians(q)
+    jac = (leg_kinematics(q) if kin is None else kin).jac
     qd = jnp.asarray(qd, dtype=jac.dtype).reshape(qd.shape[:-1] + (4, 3))
     return jnp.einsum("...ij,...j->...i", jac, qd)
 
@@ -195,3 +260,48 @@ def solve3(a: jax.Array, b: jax.Array) -> jax.Array:
     # inverse = [c0, c1, c2]^T / det (columns of the adjugate)
     x = c0 * b[..., 0:1] + c1 * b[..., 1:2] + c2 * b[..., 2:3]
     return x / det[..., None]
+
+
+def solve_spd(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Solves a x = b for small symmetric positive definite systems (Cholesky).
+
+    An unrolled Cholesky factorisation a = L L^T and two triangular
+    substitutions, elementwise arithmetic only (no LAPACK, see ``solve3``);
+    the size n is static and small (the controller's 6x6 wrench system:
+    about n^3 / 6 multiply-adds and n square roots). Only the lower
+    triangle of ``a`` is read.
+
+    Args:
+      a: (..., n, n) symmetric positive definite matrices.
+      b: (..., n) right-hand sides.
+
+    Returns:
+      (..., n) x.
+    """
+    n = a.shape[-1]
+    low = [[None] * n for _ in range(n)]
+    inv_diag = [None] * n
+    for j in range(n):
+        d = a[..., j, j]
+        for k in range(j):
+            d = d - low[j][k] * low[j][k]
+        low[j][j] = jnp.sqrt(d)
+        inv_diag[j] = 1.0 / low[j][j]
+        for i in range(j + 1, n):
+            e = a[..., i, j]
+            for k in range(j):
+                e = e - low[i][k] * low[j][k]
+            low[i][j] = e * inv_diag[j]
+    y = [None] * n  # L y = b
+    for i in range(n):
+        e = b[..., i]
+        for k in range(i):
+            e = e - low[i][k] * y[k]
+        y[i] = e * inv_diag[i]
+    x = [None] * n  # L^T x = y
+    for i in reversed(range(n)):
+        e = y[i]
+        for k in range(i + 1, n):
+            e = e - low[k][i] * x[k]
+        x[i] = e * inv_diag[i]
+    return jnp.stack(x, axis=-1)

@@ -13,6 +13,7 @@ merging, minimum duration) are derived from the per-step labels by
 import jax
 import jax.numpy as jnp
 
+from jaxslip import rotations
 from jaxslip.model import hyq, kinematics
 
 V_SLIP_MPS = 0.05
@@ -29,6 +30,7 @@ def contact_point_velocities_w(
     base_angvel_b: jax.Array,
     q: jax.Array,
     qd: jax.Array,
+    kin: kinematics.LegKinematics | None = None,
 ) -> jax.Array:
     """Velocity in W of each foot sphere's lowest point (the contact point).
 
@@ -42,25 +44,20 @@ def contact_point_velocities_w(
       base_angvel_b: (3,) trunk angular velocity in B [rad/s].
       q: (12,) joint angles [rad].
       qd: (12,) joint velocities [rad/s].
+      kin: ``kinematics.leg_kinematics(q)`` if already computed.
 
     Returns:
       (4, 3) contact-point velocities in W [m/s].
     """
-    from jaxslip.model.controller import quat_to_mat
-
-    rot = quat_to_mat(base_quat_w)
-    feet_b = kinematics.foot_positions(q)
-    feet_vel_b = kinematics.foot_velocities(q, qd)
+    kin = kinematics.leg_kinematics(q) if kin is None else kin
+    rot = rotations.quat_to_mat(base_quat_w)
+    feet_b = kin.foot_pos
+    feet_vel_b = kinematics.foot_velocities(q, qd, kin)
     centre_vel_w = base_vel_w + (feet_vel_b + _cross(base_angvel_b, feet_b)) @ rot.T
-    chain = kinematics.leg_chain()
-    shin_omega_b = []
-    for leg in range(4):
-        rots, _ = kinematics.leg_link_frames(q[3 * leg : 3 * leg + 3], leg)
-        axes = jnp.asarray(chain.joint_axis[leg], q.dtype)
-        omega = base_angvel_b + sum(rots[k] @ axes[k] * qd[3 * leg + k] for k in range(3))
-        shin_omega_b.append(omega)
-    shin_omega_w = jnp.stack(shin_omega_b) @ rot.T
-    down = jnp.array([0.0, 0.0, -hyq.FOOT_RADIUS_M], q.dtype)
+    qd_legs = jnp.asarray(qd, feet_b.dtype).reshape(4, 3)
+    shin_omega_b = base_angvel_b + sum(kin.axis_b[:, k] * qd_legs[:, k, None] for k in range(3))
+    shin_omega_w = shin_omega_b @ rot.T
+    down = jnp.array([0.0, 0.0, -hyq.FOOT_RADIUS_M], feet_b.dtype)
     return centre_vel_w + _cross(shin_omega_w, jnp.broadcast_to(down, (4, 3)))
 
 

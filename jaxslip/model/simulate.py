@@ -203,13 +203,14 @@ def step(
     t = state.step.astype(jnp.float32) * mx.opt.timestep
     robot = _robot_state(data, state.contact)
     ref = gait.gait_reference(params.gait, t)
+    kin = kinematics.leg_kinematics(robot.q)  # shared by controller, friction and labels
     ctrl_state, cmd = controller.control(
-        params.ctrl, state.ctrl, robot, ref, params.gait.base_height_m
+        params.ctrl, state.ctrl, robot, ref, params.gait.base_height_m, kin
     )
 
     # friction under each foot from the patch map
     rot = controller.quat_to_mat(robot.base_quat_w)
-    feet_w = robot.base_pos_w + kinematics.foot_positions(robot.q) @ rot.T
+    feet_w = robot.base_pos_w + kin.foot_pos @ rot.T
     mu_feet = terrain.friction_at(params.terrain, feet_w[:, :2])
     friction = mx.geom_friction.at[ids.foot_geoms, 0].set(mu_feet)
     mx_step = mx.replace(geom_friction=friction)
@@ -221,7 +222,7 @@ def step(
     dist = new_data._impl.contact.dist[ids.contact_of_foot]
     normal = jnp.where(dist <= 0.0, normal, 0.0)
     foot_vel_w = labels.contact_point_velocities_w(
-        robot.base_quat_w, robot.base_vel_w, robot.base_angvel_b, robot.q, robot.qd
+        robot.base_quat_w, robot.base_vel_w, robot.base_angvel_b, robot.q, robot.qd, kin
     )
     contact, slip = labels.slip_labels(normal, foot_vel_w, v_slip)
 
@@ -239,14 +240,15 @@ def step(
         acc_b=sd[ids.acc],
         gravity_b=gravity_b,
     )
+    kin_meas = kinematics.leg_kinematics(meas.q)
     record = Record(
         q=meas.q,
         qd=meas.qd,
         tau=meas.tau,
         q_des=cmd.q_des,
         qd_des=cmd.qd_des,
-        foot_pos_b=kinematics.foot_positions(meas.q),
-        foot_vel_b=kinematics.foot_velocities(meas.q, meas.qd),
+        foot_pos_b=kin_meas.foot_pos,
+        foot_vel_b=kinematics.foot_velocities(meas.q, meas.qd, kin_meas),
         foot_pos_des_b=cmd.foot_pos_des_b,
         foot_vel_des_b=cmd.foot_vel_des_b,
         imu_gyro_b=meas.imu_gyro_b,

@@ -1,0 +1,112 @@
+"""The controller's building blocks against references (fast; the walking tests are slow)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxslip import rotations
+from jaxslip.detect import baseline
+from jaxslip.model import controller, gait, hyq, kinematics
+
+
+def _random_spd(rng, n_mat, n, cond=1e3):
+    """SPD matrices with eigenvalues log-uniform in [1, cond] (a random rotation each)."""
+    out = np.zeros((n_mat, n, n))
+    for i in range(n_mat):
+        u, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        lam = np.exp(rng.uniform(0.0, np.log(cond), n))
+        out[i] = (u * lam) @ u.T
+    return out
+
+
+@pytest.mark.parametrize("n", [3, 6])
+def test_solve_spd_matches_numpy_float64(rng, n):
+    a = _random_spd(rng, 200, n)
+    b = rng.normal(size=(200, n))
+    expect = np.linalg.solve(a, b[..., None])[..., 0]
+    with jax.enable_x64(True):
+        x = np.asarray(jax.jit(kinematics.solve_spd)(jnp.asarray(a), jnp.asarray(b)))
+    assert x.dtype == np.float64
+    np.testing.assert_allclose(x, expect, rtol=1e-10, atol=1e-12 * np.abs(expect).max())
+
+
+def test_solve_spd_matches_numpy_float32(rng):
+    a = _random_spd(rng, 500, 6, cond=1e2)
+    b = rng.normal(size=(500, 6))
+    expect = np.linalg.solve(a, b[..., None])[..., 0]
+    x = np.asarray(kinematics.solve_spd(jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32)))
+    assert x.dtype == np.float32
+    err = np.abs(x - expect).max(-1) / np.abs(expect).max(-1)
+    assert err.max() < 1e-4  # cond <= 1e2: ~cond * eps_f32
+    # a single (unbatched) system, as in the controller
+    x0 = np.asarray(kinematics.solve_spd(jnp.asarray(a[0], jnp.float32), jnp.asarray(b[0])))
+    np.testing.assert_allclose(x0, x[0], rtol=1e-6, atol=1e-6)
+
+
+def _wrench_reference(wrench, lever, load, mu):
+    """distribute_wrench in numpy float64, with numpy.linalg.solve (the former formulation)."""
+    skew = lambda r: np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])  # noqa: E731
+    a = np.concatenate([np.tile(np.eye(3), (1, 4)), np.concatenate([skew(r) for r in lever], 1)])
+    w = np.repeat(load, 3)
+    awat = (a * w[None, :]) @ a.T + 1e-3 * np.eye(6)
+    f = ((w[:, None] * a.T) @ np.linalg.solve(awat, wrench)).reshape(4, 3)
+    fz = np.maximum(f[:, 2], 0.0)
+    ft_norm = np.linalg.norm(f[:, :2], axis=-1)
+    scale = np.minimum(1.0, mu * fz / np.maximum(ft_norm, 1e-9))
+    return np.concatenate([f[:, :2] * scale[:, None], fz[:, None]], -1)
+
+
+def test_distribute_wrench_unchanged_on_realistic_inputs(rng):
+    params = controller.default_params()
+    mass, com = float(params.mass_kg), np.asarray(params.com_b)
+    feet = np.asarray(gait.nominal_footholds_b(jnp.float32(0.6)))
+    patterns = np.array(
+        [[1, 1, 1, 1], [0, 1, 1, 1], [1, 0, 1, 1], [1, 1, 0, 1], [1, 1, 1, 0], [1, 0, 0, 1],
+         [0, 1, 1, 0], [0, 0, 0, 0], [1, 1, 0, 0]], float,
+    )  # fmt: skip
+    fn = jax.jit(controller.distribute_wrench)
+    worst = 0.0
+    for _ in range(300):
+        lever = feet - com + rng.normal(scale=0.03, size=(4, 3))
+        load = patterns[rng.integers(len(patterns))] * rng.uniform(0.3, 1.0, 4)
+        load = np.where(rng.uniform(size=4) < 0.7, np.round(load), load)  # mostly 0 / 1
+        force = [rng.normal(scale=150), rng.normal(scale=150), mass * 9.81 + rng.normal(scale=200)]
+        wrench = np.concatenate([force, rng.normal(scale=60.0, size=3)])
+        expect = _wrench_reference(wrench, lever, load, 0.5)
+        got = np.asarray(
+            fn(*(jnp.asarray(x, jnp.float32) for x in (wrench, lever, load)), jnp.float32(0.5))
+        )
+        worst = max(worst, np.abs(got - expect).max() / max(np.abs(expect).max(), 1.0))
+    assert worst <= 1e-4
+
+
+def test_leg_kinematics_matches_the_per_leg_chain(rng):
+    lo, hi = hyq.joint_limits()
+    q = rng.uniform(lo, hi, size=(20, 12))
+    with jax.enable_x64(True):
+        kin = kinematics.leg_kinematics(jnp.asarray(q))
+        for leg in range(4):
+            q_leg = jnp.asarray(q[:, 3 * leg : 3 * leg + 3])
+            rots, poss = jax.vmap(kinematics.leg_link_frames, in_axes=(0, None))(q_leg, leg)
+            foot = jax.vmap(kinematics.leg_foot_position, in_axes=(0, None))(q_leg, leg)
+            jac = jax.vmap(kinematics.leg_jacobian, in_axes=(0, None))(q_leg, leg)  # autodiff
+            np.testing.assert_allclose(kin.link_rot[:, leg], rots, atol=1e-14)
+            np.testing.assert_allclose(kin.link_pos[:, leg], poss, atol=1e-14)
+            np.testing.assert_allclose(kin.foot_pos[:, leg], foot, atol=1e-14)
+            np.testing.assert_allclose(kin.jac[:, leg], jac, atol=1e-14)
+    one = kinematics.leg_kinematics(jnp.asarray(q[0], jnp.float32))
+    assert one.foot_pos.shape == (4, 3) and one.jac.shape == (4, 3, 3)
+    assert one.link_rot.shape == (4, 3, 3, 3) and one.axis_b.shape == (4, 3, 3)
+
+
+def test_one_quaternion_conversion(rng):
+    quat = rng.normal(size=(10, 4))
+    mat_np = rotations.quat_to_mat(quat)  # numpy in float64
+    assert isinstance(mat_np, np.ndarray) and mat_np.dtype == np.float64
+    np.testing.assert_allclose(mat_np @ mat_np.transpose(0, 2, 1), np.tile(np.eye(3), (10, 1, 1)),
+                               atol=1e-14)  # fmt: skip
+    mat_j = np.asarray(rotations.quat_to_mat(jnp.asarray(quat, jnp.float32)))
+    np.testing.assert_allclose(mat_j, mat_np, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(controller.quat_to_mat(jnp.asarray(quat[3]))), mat_j[3])
+    assert baseline.quat_to_rotmat is rotations.quat_to_mat
