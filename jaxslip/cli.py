@@ -269,27 +269,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _writable(path: str, option: str) -> str:
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(option, None, f"folder {folder} does not exist")
-    if os.path.isdir(path):
-        raise InputError(option, None, f"{path} is a folder")
-    return path
-
-
 def _cmd_detect(args: argparse.Namespace) -> int:
     """``jaxslip detect``: reads config and log, detects, writes OUT.npz (and the plot)."""
     import io
 
     import numpy as np
 
-    from jaxslip import logs
+    from jaxslip import data, logs
     from jaxslip.detect import plot, runtime
 
-    _writable(args.out, "--out")
+    data.writable_file(args.out, "--out")
     if args.plot:
-        _writable(args.plot, "--plot")
+        data.writable_file(args.plot, "--plot")
     config = runtime.load_config(args.config)
     topics = logs.RosTopics(args.joint_states_topic, args.joint_states_des_topic)
     log = logs.read_log(args.log, topics=topics, contact_f_min=config.contact_f_min)
@@ -299,9 +290,9 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         buf = io.BytesIO()
         plot.detection_figure(log["t"], result, config.eps_p).savefig(buf, format="png", dpi=110)
         png = buf.getvalue()
-    runtime.atomic_write(args.out, lambda f: np.savez(f, **result))
+    data.atomic_write_bytes(args.out, lambda f: np.savez(f, **result))
     if png is not None:
-        runtime.atomic_write(args.plot, lambda f: f.write(png))
+        data.atomic_write_bytes(args.plot, lambda f: f.write(png))
     n_t = result["slip"].shape[0]
     flagged = ", ".join(
         f"{leg} {int(n)}" for leg, n in zip(logs.LEGS, result["slip"].sum(0), strict=True)
@@ -370,7 +361,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from jaxslip import data
     from jaxslip.tune import pipeline
 
-    _writable(args.json, "--json")
+    data.writable_file(args.json, "--json")
     out = pipeline.evaluate_dataset(args.config, args.data, args.eps_v_mode, args.contact)
     data.write_json(pathlib.Path(args.json), out)
     print(

@@ -41,7 +41,7 @@ def chunk_name(index: int) -> str:
     return f"chunk_{index:05d}.npz"
 
 
-def atomic_write_bytes(path: pathlib.Path, write) -> None:
+def atomic_write_bytes(path: str | os.PathLike, write) -> None:
     """Calls ``write(file)`` on a temporary file beside ``path``, then renames it."""
     path = pathlib.Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -57,10 +57,66 @@ def atomic_write_bytes(path: pathlib.Path, write) -> None:
         raise
 
 
+def writable_file(path: str | os.PathLike, option: str) -> str:
+    """Checks that an output file can be created at ``path``; returns it.
+
+    Args:
+      path: the output file.
+      option: the command-line option that named it (for the message).
+
+    Raises:
+      InputError: its folder does not exist, or ``path`` is a folder.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(option, None, f"folder {folder} does not exist")
+    if os.path.isdir(path):
+        raise InputError(option, None, f"{path} is a folder")
+    return path
+
+
 def write_json(path: pathlib.Path, obj: dict) -> None:
-    """Writes ``obj`` as indented JSON, atomically."""
-    text = json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n"
-    atomic_write_bytes(path, lambda f: f.write(text.encode()))
+    """Writes ``obj`` as indented, standard JSON, atomically.
+
+    Numpy scalars and arrays become numbers and lists. NaN and infinities
+    are refused (standard JSON has none; Python's ``json`` would write
+    ``NaN``, which other readers reject): callers write None where a value
+    is undefined.
+
+    Raises:
+      ValueError: ``obj`` holds a NaN or an infinity; the message names where.
+    """
+    try:
+        text = json.dumps(obj, indent=2, sort_keys=False, default=_json_default, allow_nan=False)
+    except ValueError:
+        where = _non_finite(obj, "")
+        if where is None:
+            raise
+        raise ValueError(
+            f"{path}: {where[0] or 'the value'} is {where[1]}, which JSON cannot hold; "
+            "write None for an undefined value"
+        ) from None
+    atomic_write_bytes(path, lambda f: f.write((text + "\n").encode()))
+
+
+def _non_finite(obj, where: str) -> tuple[str, float] | None:
+    """(location, value) of the first NaN or infinity in a JSON-like object, or None."""
+    if isinstance(obj, dict):
+        items = ((f"{where}.{k}" if where else str(k), v) for k, v in obj.items())
+    elif isinstance(obj, list | tuple):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(obj))
+    elif isinstance(obj, np.ndarray):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(obj.tolist()))
+    elif isinstance(obj, float | np.floating) and not np.isfinite(obj):
+        return where, float(obj)
+    else:
+        return None
+    for key, value in items:
+        found = _non_finite(value, key)
+        if found is not None:
+            return found
+    return None
 
 
 def _json_default(obj):

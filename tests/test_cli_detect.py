@@ -116,3 +116,13 @@ def test_bad_input_from_a_real_process(files, tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "missing.csv" in proc.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("target", ["missing folder", "folder"])
+def test_unwritable_output_exit_2(files, tmp_path, capsys, target):
+    d, _ = files
+    out = tmp_path / "none" / "o.npz" if target == "missing folder" else tmp_path
+    rc = cli.main(["detect", "--config", str(d / "c.json"), str(d / "log.npz"), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "--out" in err and "Traceback" not in err
+    assert ("does not exist" if target == "missing folder" else "is a folder") in err

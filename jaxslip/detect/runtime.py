@@ -23,7 +23,6 @@
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxslip import data
 from jaxslip.detect import signals, thesis
 from jaxslip.errors import InputError
 
@@ -186,27 +186,12 @@ def load_config(path: str | os.PathLike) -> Config:
     return validate_config(obj, str(path))
 
 
-def atomic_write(path: str | os.PathLike, write) -> None:
-    """Calls ``write(file)`` on a temporary file in path's folder, then renames it to path."""
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save_config(config: Config, path: str | os.PathLike) -> None:
     """Validates ``config`` and writes it as JSON, atomically (temp file + rename)."""
     obj = config.to_json()
     validate_config(obj, os.fspath(path))
     text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
-    atomic_write(path, lambda f: f.write(text.encode("utf-8")))
+    data.atomic_write_bytes(path, lambda f: f.write(text.encode("utf-8")))
 
 
 # detect_log runs the log in chunks of at most CHUNK samples (a power of two:

@@ -4,7 +4,6 @@ Each takes paths and settings, reports progress through callbacks and returns
 what it wrote; ``jaxslip.cli`` only parses arguments and prints.
 """
 
-import os
 import pathlib
 from collections.abc import Callable
 
@@ -33,14 +32,6 @@ def _sanitize(obj):
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj
-
-
-def _writable_file(path: str, option: str) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(option, None, f"folder {folder} does not exist")
-    if os.path.isdir(path):
-        raise InputError(option, None, f"{path} is a folder")
 
 
 def tune_dataset(
@@ -78,7 +69,7 @@ def tune_dataset(
     """
     stage = on_stage or (lambda _s: None)
     config = config or tuner.TunerConfig()
-    _writable_file(out_path, "--out")
+    data.writable_file(out_path, "--out")
     stage("loading data")
     keys = BASELINE_KEYS if report_dir is not None else ()
     loaded = dataset.load(data_dir, contact_source, contact_f_min, extra_keys=keys)
