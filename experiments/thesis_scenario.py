@@ -4,20 +4,28 @@ Used by ``crawl_one.py``, ``crawl_multi.py``, ``trot_one.py``, ``trot_multi.py``
 For the scenario's preset it simulates one rollout in MJX, then runs
 
 * the thesis detector with the thesis's parameters (offline percentile ε_v,
-  as in the thesis), and with a tuned config if one is given (``--tuned``);
-* Focchi's one-leg median rule (ε 0.4 m/s in crawl; not applicable in trot)
-  and the multi-leg world-frame rule (ε 1 m/s);
+  as in the thesis), and with a tuned config if one is given (``--tuned``:
+  its absolute ε_v, as the runtime uses it);
+* Focchi's one-leg median rule (ε 0.4 m/s in crawl; not applicable in trot,
+  SPEC §5) and the multi-leg world-frame rule (ε 1 m/s);
 
 with contact estimated from the joint torques (SPEC §3), and writes to
 ``experiments/results/<scenario>/``:
 
-* ``signals.png``: ΔV̄ and ΔP with thresholds and contact stripes (Fig. 5.2/5.9/...);
-* ``flags.png``: flags of the thesis detector, the baselines and the true labels per leg
-  (Fig. 5.3/5.10/...);
-* ``feet.png``: foot x/y positions in W with slip markers (Fig. 5.4/...);
-* ``claims.json``: the measured numbers behind claims (a)–(d) and SPEC §9 metrics.
+* ``signals.png``: ΔV̄ and ΔP per leg with thresholds, contact stripes, true
+  slips and the thesis flag (Fig. 5.2/5.9/...);
+* ``flags.png``: flags of the thesis detector (and tuned), the baselines and
+  the true labels per leg (Fig. 5.3/5.10/...); ``flags_zoom.png``: the same
+  around each slipping leg's slips;
+* ``feet.png``: foot x/y positions in W per leg with slip and flag markers
+  (Fig. 5.4/...);
+* ``claims.json``: the measured numbers behind claims (a)–(d), SPEC §9
+  metrics, which legs the labels land on, and per-leg signal diagnostics
+  (each signal inside true slips vs the rest of stance).
 
-Usage: ``python experiments/crawl_one.py [--tuned tuned.json] [--out DIR]``.
+Usage: ``python experiments/crawl_one.py [--tuned tuned.json] [--out DIR]
+[--seed N] [--cache DIR]`` (``--cache``: store / reuse the simulated rollout,
+to redo detection and figures without simulating again).
 """
 
 import argparse
@@ -60,11 +68,11 @@ def estimated_contact(d, f_min):
     return np.asarray(est)
 
 
-def run_thesis(d, cfg, mode):
+def run_thesis(d, cfg, mode, contact=None):
     from jaxslip.detect import runtime
 
     log = {k: d[k] for k in ("t", "foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")}
-    log["contact"] = d["contact_est"]
+    log["contact"] = d["contact_est"] if contact is None else contact
     return {k: np.asarray(v) for k, v in runtime.detect_log(log, cfg, mode).items()}
 
 
@@ -78,11 +86,20 @@ def run_baselines(d, gait_name):
         d["foot_pos_b"], d["foot_vel_b"], d["contact_est"], d["imu_gyro_b"], d["imu_acc_b"],
         rot, d["t"], eps=1.0,
     )  # fmt: skip
+    # SPEC §5: the one-leg rule needs >= 3 stance legs; a trot has 2, so it is
+    # reported as not applicable there (its flags in the brief 4-leg overlaps at
+    # touchdown are kept in claims.json only, as "where_defined")
+    na = gait_name == "trot"
     return {
-        "one_leg": np.asarray(one.slip),
+        "one_leg": np.zeros_like(np.asarray(one.slip)) if na else np.asarray(one.slip),
+        "one_leg_raw": np.asarray(one.slip),
+        "one_leg_na": na,
         "one_leg_applicable": np.asarray(one.applicable),
+        "one_leg_deviation": np.asarray(one.deviation),
         "multi_leg": np.asarray(multi.slip),
+        "multi_leg_speed": np.asarray(multi.foot_speed_w),
         "one_leg_eps": one_eps,
+        "multi_leg_eps": 1.0,
     }
 
 
@@ -127,60 +144,273 @@ def transition_false_alarms(flags, d, window=30):
     return int((false & near).sum()), int(false.sum())
 
 
-def figures(d, thesis, base, cfg, out, scenario):
+def _nan_max(x):
+    return float(np.nanmax(x)) if x.size and np.isfinite(x).any() else None
+
+
+def _frac(x):
+    return float(np.mean(x)) if x.size else None
+
+
+def signal_diagnostics(d, thesis, base, cfg):
+    """Per leg: the detectors' signals inside true slips vs the rest of stance.
+
+    Why a method does or does not flag a slip: how far each signal gets
+    relative to its threshold inside the slip (``*_in_slip``) and in the rest
+    of the (estimated) stance (``*_stance_no_slip``).
+    """
+    slip = d["slip_label"]
+    rest = d["contact_est"] & ~slip
+    tang = np.linalg.norm(d["foot_vel_w"][..., :2], axis=-1)
+    rows = {}
+    for leg in range(4):
+        s, r = slip[:, leg], rest[:, leg]
+        dv, dp = thesis["dv_bar"][:, leg], thesis["dp"][:, leg]
+        dev, spd = base["one_leg_deviation"][:, leg], base["multi_leg_speed"][:, leg]
+        row = {
+            "slip_ms": int(s.sum()),
+            "dp_max_stance_no_slip": _nan_max(dp[r]),
+            "dv_over_eps_v_stance_no_slip": _frac(dv[r] > thesis["eps_v"][leg]),
+        }
+        if s.any():
+            row |= {
+                "true_tangential_speed_max": _nan_max(tang[s, leg]),
+                "dp_max_in_slip": _nan_max(dp[s]),
+                "dp_over_eps_p_in_slip": _frac(dp[s] > cfg.eps_p),
+                "dv_max_in_slip": _nan_max(dv[s]),
+                "dv_over_eps_v_in_slip": _frac(dv[s] > thesis["eps_v"][leg]),
+                "one_leg_deviation_max_in_slip": _nan_max(dev[s]),
+                "multi_leg_speed_max_in_slip": _nan_max(spd[s]),
+            }
+        rows[LEGS[leg]] = row
+    return {"eps_v": [float(v) for v in thesis["eps_v"]], "eps_p": cfg.eps_p, "per_leg": rows}
+
+
+def claim_c(d, thesis):
+    """Legs in stance that do not slip while another leg does (claim c).
+
+    Counts their samples, how many have ΔV̄ > ε_v, and how many the thesis
+    detector flags; and their mean ΔV̄ then vs while no leg slips.
+    """
+    slip = d["slip_label"]
+    stance = d["contact_est"]
+    other = stance & ~slip & (slip.sum(1, keepdims=True) > 0)
+    calm = stance & (slip.sum(1, keepdims=True) == 0)
+    over = (thesis["dv_bar"] > thesis["eps_v"][None, :]) & stance
+    dv = thesis["dv_bar"]
+    return {
+        "samples_other_leg_slipping": int(other.sum()),
+        "dv_over_eps_while_other_slips": int((over & other).sum()),
+        "flagged_while_other_slips": int((thesis["slip"] & other).sum()),
+        "dv_mean_while_other_slips": float(dv[other].mean()) if other.any() else None,
+        "dv_mean_while_none_slips": float(dv[calm].mean()),
+        "dv_over_eps_samples_no_slip": int((over & ~slip).sum()),
+        "flagged_samples_no_slip": int((thesis["slip"] & ~slip).sum()),
+    }
+
+
+def slip_events(d):
+    """(T, 4) slip-event masks (SPEC §8: gaps < 5 ms merged, events < 10 ms dropped)."""
+    from jaxslip.detect import metrics as m
+
+    dt = float(d["t"][1] - d["t"][0])
+    return np.stack([np.asarray(m.slip_events(d["slip_label"][:, i], dt)) for i in range(4)], 1)
+
+
+def label_check(d, scenario):
+    """Which legs the slip events land on, in which order, vs SPEC §7.
+
+    Also the raw labels outside events (runs < 10 ms) per leg, and how many of
+    them start within 5 ms of a true touchdown (foot impact, not a slide).
+    """
+    slip, events = d["slip_label"], d["slip_events"]
+    t = d["t"]
+    first = {LEGS[i]: float(t[np.argmax(events[:, i])]) for i in range(4) if events[:, i].any()}
+    order = sorted(first, key=first.get)
+    expected = [LEGS[i] for i in SLIPPING_LEGS[scenario]]
+    contact = d["contact_true"]
+    touchdown = np.zeros_like(contact)
+    touchdown[1:] = contact[1:] & ~contact[:-1]
+    near_td = np.zeros_like(contact)
+    for k in range(6):  # touchdown at i: samples i .. i + 5
+        near_td[k:] |= touchdown[: len(touchdown) - k]
+    stray = slip & ~events
+    stray_start = stray.copy()
+    stray_start[1:] &= ~stray[:-1]
+    return {
+        "expected_legs": expected,
+        "legs_with_events_in_order": order,
+        "first_event_s": first,
+        "event_ms_per_leg": events.sum(0).tolist(),
+        "raw_label_ms_per_leg": slip.sum(0).tolist(),
+        "stray_label_runs_per_leg": stray_start.sum(0).tolist(),
+        "stray_runs_at_touchdown_per_leg": (stray_start & near_td).sum(0).tolist(),
+        # crawl-multi: also in the order LF -> RF -> LH -> RH
+        "as_expected": order == expected
+        if scenario == "crawl-multi"
+        else set(order) == set(expected),
+    }
+
+
+def _spans(ax, t, mask, color, alpha, label=None, y=(0.0, 1.0)):
+    """Shades the time spans where mask is true (y in axes fraction)."""
+    mask = np.asarray(mask, bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    for k, (a, b) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        ax.axvspan(t[a], t[b - 1], *y, color=color, alpha=alpha, lw=0,
+                   label=label if k == 0 else None)  # fmt: skip
+
+
+def figures(d, thesis, base, cfg, out, scenario, tuned=None):
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    from jaxslip.detect import plot
+    t = d["t"] - d["t"][0]
+    stance, label = d["contact_est"], d["slip_label"]
+    dpi = 90
 
-    t = d["t"]
-    plot.detection_figure(t, thesis, cfg.eps_p).savefig(out / "signals.png", dpi=80)
+    # signals.png (thesis Fig. 5.2/5.9): ΔV̄ and ΔP per leg with their thresholds,
+    # contact stripes, true slips and the thesis flag
+    fig = Figure(figsize=(12, 8), layout="constrained")
+    axes = fig.subplots(4, 2, sharex=True)
+    for leg in range(4):
+        ax_v, ax_p = axes[leg]
+        for ax in (ax_v, ax_p):
+            _spans(ax, t, stance[:, leg], "tab:blue", 0.10, "stance (est.)")
+            _spans(ax, t, label[:, leg], "tab:green", 0.45, "true slip", y=(0.0, 0.08))
+            _spans(ax, t, thesis["slip"][:, leg], "tab:red", 0.7, "thesis flag", y=(0.92, 1.0))
+            ax.grid(alpha=0.3, lw=0.5)
+        dv = thesis["dv_bar"][:, leg]
+        ax_v.plot(t, dv, lw=0.7, color="k", label="ΔV̄")
+        eps_v = np.where(stance[:, leg], thesis["eps_v"][leg], np.nan)  # ∞ in swing
+        ax_v.plot(t, eps_v, color="tab:red", ls="--", lw=1.0,
+                  label=f"ε_v (p {cfg.eps_v_percentile:g} %, stance only)")  # fmt: skip
+        top = np.nanpercentile(np.where(stance[:, leg], dv, np.nan), 99.9)
+        ax_v.set_ylim(0, max(1.3 * top, 1.5 * thesis["eps_v"][leg]))
+        ax_v.text(0.005, 0.83, f"ε_v = {thesis['eps_v'][leg]:.3f}", transform=ax_v.transAxes,
+                  fontsize=8, color="tab:red")  # fmt: skip
+        ax_p.plot(t, thesis["dp"][:, leg] * 100, lw=0.8, color="k", label="ΔP")
+        ax_p.axhline(cfg.eps_p * 100, color="tab:red", ls="--", lw=1.0,
+                     label=f"ε_p = {cfg.eps_p * 100:g} cm")  # fmt: skip
+        ax_p.set_ylim(0, max(1.15 * np.nanmax(thesis["dp"][:, leg]), 1.25 * cfg.eps_p) * 100)
+        ax_v.set_ylabel(f"{LEGS[leg]}\nΔV̄ (filtered)")
+        ax_p.set_ylabel(f"{LEGS[leg]}\nΔP [cm]")
+    axes[0, 0].set_title("scaled velocity deviation ΔV̄ (eq. 4.2.3), threshold ε_v (4.2.5)")
+    axes[0, 1].set_title("position deviation ΔP (eq. 4.2.6), threshold ε_p")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    handles = {}
+    for ax in axes[0]:
+        for h, name in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(name, h)
+    fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncol=7, fontsize=8)
+    fig.suptitle(f"{scenario}: detector signals (thesis parameters)")
+    fig.savefig(out / "signals.png", dpi=dpi)
 
-    fig = Figure(figsize=(12, 7), layout="constrained")
+    # flags.png (thesis Fig. 5.3/5.10): flags of both methods per leg, side by side
+    rows = [("true slip", label, "tab:green"), ("thesis", thesis["slip"], "tab:red")]
+    if tuned is not None:
+        rows.append(("tuned", tuned, "tab:brown"))
+    rows += [("Focchi one-leg", base["one_leg"], "tab:orange"),
+             ("Focchi multi-leg", base["multi_leg"], "tab:purple")]  # fmt: skip
+    n = len(rows)
+    fig = Figure(figsize=(12, 1.0 + 0.45 * n * 4), layout="constrained")
     axes = fig.subplots(4, 1, sharex=True)
-    rows = [
-        ("true slip", d["slip_label"], "tab:green"),
-        ("thesis", thesis["slip"], "tab:red"),
-        ("Focchi one-leg", base["one_leg"], "tab:orange"),
-        ("Focchi multi-leg", base["multi_leg"], "tab:purple"),
-    ]
+    one_leg_na = base["one_leg_na"]
     for leg, ax in enumerate(axes):
-        ax.fill_between(t, 0, 4.2, where=d["contact_est"][:, leg], color="tab:blue", alpha=0.1,
-                        lw=0, label="contact (est.)")  # fmt: skip
+        _spans(ax, t, stance[:, leg], "tab:blue", 0.12, "stance (est.)")
         for k, (name, flags, color) in enumerate(rows):
-            ax.fill_between(t, 3 - k, 3 - k + 0.8 * flags[:, leg], color=color, lw=0, label=name)
-        if not base["one_leg_applicable"].any():
-            ax.text(t[-1], 1.4, "one-leg: not applicable (< 3 stance legs)", ha="right",
-                    fontsize=7)  # fmt: skip
-        ax.set_yticks([0.4, 1.4, 2.4, 3.4], [r[0] for r in rows[::-1]], fontsize=7)
-        ax.set_ylabel(LEGS[leg])
-    axes[0].legend(loc="upper left", fontsize=7, ncol=5)
+            y0 = n - 1 - k
+            ax.fill_between(t, y0 + 0.1, y0 + 0.1 + 0.8 * flags[:, leg], color=color, lw=0,
+                            step="post", label=name)  # fmt: skip
+            ax.axhline(y0 + 0.1, color="0.6", lw=0.4)
+            if name == "Focchi one-leg" and one_leg_na:
+                ax.text(0.5, y0 + 0.5, "not applicable (trot: < 3 stance legs)", ha="center",
+                        va="center", fontsize=8, color="0.3",
+                        transform=ax.get_yaxis_transform())  # fmt: skip
+        ax.set_ylim(0, n)
+        ax.set_yticks([n - 0.5 - k for k in range(n)], [r[0] for r in rows], fontsize=8)
+        ax.set_ylabel(LEGS[leg], rotation=0, ha="right", va="center", fontsize=11)
+        ax.grid(axis="x", alpha=0.3, lw=0.5)
+    handles, names = axes[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncol=n + 1, fontsize=8)
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle(f"{scenario}: slip flags per leg")
-    fig.savefig(out / "flags.png", dpi=80)
+    fig.suptitle(f"{scenario}: slip flags per leg (blue: stance, estimated from joint torques)")
+    fig.savefig(out / "flags.png", dpi=dpi)
 
-    fig = Figure(figsize=(12, 6), layout="constrained")
-    axes = fig.subplots(2, 1, sharex=True)
+    # flags_zoom.png: the same around each slipping leg's slip events, one panel per leg
+    legs = [leg for leg in range(4) if d["slip_events"][:, leg].any()]
+    if legs:
+        fig = Figure(figsize=(12, 1.2 + 0.35 * n * len(legs)), layout="constrained")
+        axes = np.atleast_1d(fig.subplots(len(legs), 1))
+        for ax, leg in zip(axes, legs, strict=True):
+            # the events that start within 3 s of the leg's first one
+            ev = d["slip_events"][:, leg]
+            idx = np.flatnonzero(ev & (t <= t[np.argmax(ev)] + 3.0))
+            lo = max(t[idx[0]] - 0.3, t[0])
+            end = idx[-1] + np.argmin(ev[idx[-1] :])  # end of that event
+            hi = min(t[min(end, len(t) - 1)] + 0.3, t[-1])
+            w = (t >= lo) & (t <= hi)
+            _spans(ax, t[w], stance[w, leg], "tab:blue", 0.12, "stance (est.)")
+            for k, (name, flags, color) in enumerate(rows):
+                y0 = n - 1 - k
+                ax.fill_between(t[w], y0 + 0.1, y0 + 0.1 + 0.8 * flags[w, leg], color=color,
+                                lw=0, step="post", label=name)  # fmt: skip
+                ax.axhline(y0 + 0.1, color="0.6", lw=0.4)
+                if name == "Focchi one-leg" and one_leg_na:
+                    ax.text(0.5, y0 + 0.5, "not applicable (trot: < 3 stance legs)", ha="center",
+                            va="center", fontsize=8, color="0.3",
+                            transform=ax.get_yaxis_transform())  # fmt: skip
+            ax.set_xlim(lo, hi)
+            ax.set_ylim(0, n)
+            ax.set_yticks([n - 0.5 - k for k in range(n)], [r[0] for r in rows], fontsize=8)
+            ax.set_ylabel(LEGS[leg], rotation=0, ha="right", va="center", fontsize=11)
+            ax.grid(axis="x", alpha=0.3, lw=0.5)
+            ax.set_xlabel("t [s]", fontsize=8)
+        handles, names = axes[0].get_legend_handles_labels()
+        fig.legend(handles, names, loc="outside lower center", ncol=n + 1, fontsize=8)
+        fig.suptitle(f"{scenario}: flags around each slipping leg's slips (first 3 s of them)")
+        fig.savefig(out / "flags_zoom.png", dpi=dpi)
+
+    # feet.png (thesis Fig. 5.4/5.11): foot x/y in W per leg with slip markers
     from jaxslip.model import controller, kinematics
 
     rot = jax.vmap(controller.quat_to_mat)(jnp.asarray(d["base_quat_w"]))
     feet_w = np.asarray(
         d["base_pos_w"][:, None, :] + jnp.einsum("tij,tlj->tli", rot, kinematics.foot_positions(
             jnp.asarray(d["q"]))))  # fmt: skip
-    for k, ax in enumerate(axes):
-        for leg in range(4):
-            line = ax.plot(t, feet_w[:, leg, k], lw=0.8, label=LEGS[leg])[0]
-            s = d["slip_label"][:, leg]
-            ax.plot(t[s], feet_w[s, leg, k], ".", ms=2, color=line.get_color())
+    fig = Figure(figsize=(12, 8), layout="constrained")
+    axes = fig.subplots(4, 2, sharex=True)
+    for leg in range(4):
+        for k in range(2):
+            ax = axes[leg, k]
+            x = feet_w[:, leg, k] * 100
+            _spans(ax, t, stance[:, leg], "tab:blue", 0.10, "stance (est.)")
+            ax.plot(t, x, lw=0.8, color="k", label="foot")
+            s = label[:, leg]
+            ax.plot(t[s], x[s], ".", ms=3, color="tab:green", label="true slip")
             f = thesis["slip"][:, leg]
-            ax.plot(t[f], feet_w[f, leg, k], "x", ms=3, color="tab:red")
-        ax.set_ylabel(f"foot {'xy'[k]} in W [m]")
-    axes[0].legend(fontsize=7, ncol=4)
-    axes[0].set_title("foot positions; dots: true slip, red x: thesis flag")
-    axes[1].set_xlabel("t [s]")
-    fig.savefig(out / "feet.png", dpi=80)
+            ax.plot(t[f][::5], x[f][::5], "x", ms=4, color="tab:red", label="thesis flag")
+            b = base["multi_leg"][:, leg] | base["one_leg"][:, leg]
+            ax.plot(t[b][::5], x[b][::5], "+", ms=5, color="tab:purple",
+                    label="Focchi flag (either)")  # fmt: skip
+            if k == 1:  # y: lateral slip, few cm; zoom on stance
+                st = stance[:, leg]
+                lo, hi = np.nanmin(x[st]), np.nanmax(x[st])
+                pad = max(0.5, 0.15 * (hi - lo))
+                ax.set_ylim(lo - pad, hi + pad)
+            ax.set_ylabel(f"{LEGS[leg]} {'xy'[k]} [cm]")
+            ax.grid(alpha=0.3, lw=0.5)
+    axes[0, 0].set_title("foot x in W")
+    axes[0, 1].set_title("foot y in W (zoomed to stance)")
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="outside lower center", ncol=5, fontsize=8)
+    fig.suptitle(f"{scenario}: foot positions with slips and flags")
+    fig.savefig(out / "feet.png", dpi=dpi)
 
 
 def main(scenario: str, argv=None):
@@ -188,13 +418,22 @@ def main(scenario: str, argv=None):
     parser.add_argument("--tuned", help="a tuned config (jaxslip tune) to run as well")
     parser.add_argument("--out", default=None, help="output directory")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--cache", help="directory: reuse / store the simulated rollout (npz)")
     args = parser.parse_args(argv)
     from jaxslip.detect import runtime
 
     gait_name = scenario.split("-")[0]
     out = pathlib.Path(args.out or pathlib.Path(__file__).parent / "results" / scenario)
     out.mkdir(parents=True, exist_ok=True)
-    d = simulate(scenario, args.seed)
+    cache = pathlib.Path(args.cache) / f"{scenario}-{args.seed}.npz" if args.cache else None
+    if cache is not None and cache.exists():
+        with np.load(cache) as z:
+            d = dict(z)
+    else:
+        d = simulate(scenario, args.seed)
+        if cache is not None:
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(cache, **d)
     if not d["valid"]:
         print(f"{scenario}: the rollout fell (invalid); results would be meaningless")
         return 1
@@ -203,6 +442,7 @@ def main(scenario: str, argv=None):
         **THESIS_PARAMS[gait_name],
     )  # fmt: skip
     d["contact_est"] = estimated_contact(d, cfg.contact_f_min)
+    d["slip_events"] = slip_events(d)
     thesis = run_thesis(d, cfg, "percentile")
     base = run_baselines(d, gait_name)
     results = {
@@ -211,35 +451,43 @@ def main(scenario: str, argv=None):
         "thesis_params": THESIS_PARAMS[gait_name] | {"lowpass_cutoff_hz": 20.0},
         "slip_samples_per_leg": d["slip_label"].sum(0).tolist(),
         "thesis": metrics(thesis["slip"], d),
-        "one_leg": metrics(base["one_leg"], d)
+        "one_leg": {
+            "applicable": False,
+            "why": "trot: 2 stance legs (SPEC §5)",
+            "applicable_fraction": float(base["one_leg_applicable"].mean()),
+            "eps": base["one_leg_eps"],
+            "where_defined": metrics(base["one_leg_raw"], d),
+        }
+        if base["one_leg_na"]
+        else metrics(base["one_leg"], d)
         | {
             "applicable_fraction": float(base["one_leg_applicable"].mean()),
             "eps": base["one_leg_eps"],
         },  # fmt: skip
         "multi_leg": metrics(base["multi_leg"], d),
     }
+    tuned = None
     if args.tuned:
         tuned_cfg = runtime.load_config(args.tuned)
-        results["tuned"] = metrics(run_thesis(d, tuned_cfg, "config")["slip"], d)
+        # the runtime estimates contact with the config's own GRF threshold
+        contact = estimated_contact(d, tuned_cfg.contact_f_min)
+        tuned = run_thesis(d, tuned_cfg, "config", contact)["slip"]
+        results["tuned"] = metrics(tuned, d) | {"config": args.tuned}
     # claim (b): baseline false rises near touchdown / lift-off, vs the thesis detector
     results["claim_b"] = {
         name: dict(zip(("near_transitions", "all"), transition_false_alarms(flags, d), strict=True))
         for name, flags in (("thesis", thesis["slip"]), ("one_leg", base["one_leg"]),
                             ("multi_leg", base["multi_leg"]))
+        if not (name == "one_leg" and base["one_leg_na"])
     }  # fmt: skip
-    # claim (c): on legs that do not slip, how often ΔV̄ > ε_v in stance while ΔP
-    # keeps the flag at 0
-    other = [leg for leg in range(4) if leg not in SLIPPING_LEGS[scenario]]
-    stance = d["contact_est"]
-    over = (thesis["dv_bar"] > thesis["eps_v"][None, :]) & stance
-    results["claim_c"] = {
-        "non_slipping_legs": [LEGS[i] for i in other],
-        "dv_over_eps_samples": int(over[:, other].sum()),
-        "flagged_samples": int(thesis["slip"][:, other].sum()),
-    }
+    results["labels"] = label_check(d, scenario)
+    # claim (c): legs in stance that do not slip while another leg slips: ΔV̄
+    # rises, ΔP should keep their flags at 0
+    results["claim_c"] = claim_c(d, thesis)
+    results["diagnostics"] = signal_diagnostics(d, thesis, base, cfg)
     with open(out / "claims.json", "w") as f:
         json.dump(results, f, indent=2)
-    figures(d, thesis, base, cfg, out, scenario)
+    figures(d, thesis, base, cfg, out, scenario, tuned)
     print(json.dumps(results, indent=1))
     return 0
 
