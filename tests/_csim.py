@@ -68,7 +68,8 @@ def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None):
       push: optional (start_step, stop_step, force_w (3,)) applied to the trunk.
 
     Returns:
-      dict of per-step arrays: qpos, tau, contact_force_n, foot_vel_w, foot_mu.
+      dict of per-step arrays: qpos, tau, contact_force_n, foot_vel_w, foot_mu,
+      foot_pos_w (foot sphere centres before the step).
     """
     model = hyq.hyq_model() if model is None else model
     data = mujoco.MjData(model)
@@ -79,7 +80,8 @@ def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None):
     trunk = model.body("trunk").id
     ctrl_state = controller.init_state(jnp.asarray(hyq.Q_NOMINAL, jnp.float32))
     contact = np.ones(4, bool)
-    rec = {k: [] for k in ("qpos", "tau", "contact_force_n", "foot_vel_w", "foot_mu")}
+    names = ("qpos", "tau", "contact_force_n", "foot_vel_w", "foot_mu", "foot_pos_w")
+    rec = {k: [] for k in names}
     for k in range(n_steps):
         ctrl_state, tau, mu, vel_w = policy(
             params,
@@ -98,6 +100,7 @@ def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None):
         if push is not None and push[0] <= k < push[1]:
             data.xfrc_applied[trunk, :3] = push[2]
         rec["qpos"].append(data.qpos.copy())
+        rec["foot_pos_w"].append(data.geom_xpos[foot_ids].copy())
         mujoco.mj_step(model, data)
         normal = foot_normal_forces(model, data)
         contact = normal > labels.F_CONTACT_MIN_N

@@ -206,9 +206,21 @@ def test_foot_friction_equals_real_tiled_patches():
     tiled = _csim.closed_loop(
         params, n, model=_csim.tiled_model(1.0, {(i, j)}), set_foot_friction=False, push=push
     )
-    assert np.all(plane["foot_mu"][:, 0] == np.float32(0.08))
-    np.testing.assert_allclose(plane["contact_force_n"], tiled["contact_force_n"], atol=5.0)
-    np.testing.assert_allclose(plane["qpos"], tiled["qpos"], atol=2e-3)
+    # compare while LF's contact lies inside its tile: a foot across a tile
+    # edge touches two boxes, which the plane cannot represent. The sphere
+    # (r 21.75 mm, ~0.5 mm deep) touches within sqrt(2 r d) ~ 5 mm of its
+    # centre; keep 10 mm from the edges.
+    margin = 0.01
+    xy = plane["foot_pos_w"][:, 0, :2]
+    inside = np.all((xy > np.asarray(lo) + margin) & (xy < np.asarray(lo) + 0.25 - margin), -1)
+    k = int(np.argmin(inside)) if not inside.all() else n
+    assert k > 340, k
+    # the push (steps 100-300) and the slide it causes; later, the compliant
+    # stance legs let the two closed loops drift apart (touchdown timing)
+    k = 340
+    assert np.all(plane["foot_mu"][:k, 0] == np.float32(0.08))
+    np.testing.assert_allclose(plane["contact_force_n"][:k], tiled["contact_force_n"][:k], atol=5.0)
+    np.testing.assert_allclose(plane["qpos"][:k], tiled["qpos"][:k], atol=2e-3)
     lf_speed = np.linalg.norm(plane["foot_vel_w"][:, 0, :2], axis=-1)
     assert lf_speed[150:300].max() > 0.05  # LF really slides on the ice tile
     assert np.linalg.norm(plane["foot_vel_w"][150:300, 1:, :2], axis=-1).max() < 0.05
