@@ -31,7 +31,10 @@ import numpy as np
 
 METRIC_KEYS = ("f1", "event_recall", "precision", "recall")
 ICE_EDGES = (0.03, 0.06, 0.09, 0.12, 0.15)
-SPEED_EDGES = {"crawl": (0.0, 0.02, 0.03, 0.05), "trot": (0.0, 0.2, 0.3, 0.4, 0.6)}
+# mean trunk speed |v_xy| (``dataset.rollout_factors``): in crawl it is dominated by
+# the sideways shifts between support triangles (0.09-0.13 m/s measured), not by
+# the commanded 0.01-0.04 m/s forward speed
+SPEED_EDGES = {"crawl": (0.08, 0.095, 0.11, 0.13), "trot": (0.1, 0.2, 0.3, 0.45)}
 
 
 def run_stage(name: str, args: list[str], timings: dict) -> None:
@@ -111,7 +114,7 @@ def heatmap_png(cells: dict, path: pathlib.Path) -> None:
                     ax.text(
                         j, i, f"{txt}\nn={c['n']}", ha="center", va="center", fontsize=7, color="w"
                     )
-        ax.set_xlabel("mean trunk speed [m/s]")
+        ax.set_xlabel("mean trunk speed |v_xy| [m/s]")
         ax.set_ylabel("lowest ice μ touched")
         ax.set_title(f"{gait_name}: tuned F1 (held-out)")
         fig.colorbar(im, ax=ax)
