@@ -151,17 +151,33 @@ def versions() -> dict:
     return out
 
 
-def device_info() -> dict:
-    """The JAX backend and devices used."""
+def device_info(mesh=None) -> dict:
+    """The JAX backend, its devices, and how many of them a computation used.
+
+    Args:
+      mesh: the ``jaxslip.sharding`` mesh the work ran on; its record
+        (``devices_used``, device ids and kinds, process index and count) is
+        added. None: ``devices_used`` is 1 (one device, unsharded).
+
+    Returns:
+      dict with ``backend``, ``devices`` (kinds of all devices), ``count``,
+      ``host``, ``devices_used`` and, with a mesh, ``sharding.describe``'s fields.
+    """
     import jax
 
     devices = jax.devices()
-    return {
+    out = {
         "backend": jax.default_backend(),
         "devices": [d.device_kind for d in devices],
         "count": len(devices),
         "host": platform.node(),
+        "devices_used": 1,
     }
+    if mesh is not None:
+        from jaxslip import sharding
+
+        out.update(sharding.describe(mesh))
+    return out
 
 
 class DatasetWriter:
