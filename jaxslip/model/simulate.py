@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from jaxslip import sharding
 from jaxslip.model import controller, gait, hyq, kinematics, labels, sensors, terrain
 from jaxslip.model._mjx import mjx
 
@@ -315,11 +316,20 @@ def simulate_batch(
     chunk_steps: int = 1000,
     v_slip: float = labels.V_SLIP_MPS,
     on_chunk=None,
+    devices: sharding.Devices = None,
 ) -> dict[str, np.ndarray]:
     """Simulates a batch of rollouts for ``n_steps`` steps; returns host arrays.
 
     Time runs in chunks of ``chunk_steps`` (one compiled function, reused);
     each chunk's records are moved to the host before the next starts.
+
+    The rollout axis is split over a 1-D mesh of ``devices``
+    (``jaxslip.sharding``): the batch is padded to a multiple of the device
+    count with repeats of its first rollout, and the padding is dropped from
+    the output. Each rollout is computed on its own (``vmap``), but its float
+    values may differ in the last bits with the batch size each device
+    compiles for, on one device as on several; ``generate_dataset`` keeps
+    that size fixed (one chunk per device).
 
     Args:
       mx: MJX model.
@@ -329,19 +339,26 @@ def simulate_batch(
       chunk_steps: steps per compiled chunk.
       v_slip: label threshold [m/s].
       on_chunk: optional callback ``on_chunk(steps_done)`` for progress.
+      devices: device selection (``sharding.rollout_mesh``; default: all
+        local devices).
 
     Returns:
       dict of (B, n_steps, ...) arrays named as ``Record`` fields, ``valid``
       (B,) and ``t`` (n_steps,).
     """
-    # commit every leaf to the device: uncommitted leaves (constants from
+    mesh = sharding.rollout_mesh(devices)
+    n = int(keys.shape[0])
+    params, keys = sharding.pad_rollouts((params, keys), sharding.padded_size(n, mesh))
+    mx = sharding.replicate(mx, mesh)
+    params, keys = sharding.shard_rollouts((params, keys), mesh)
+    # commit every leaf to the mesh: uncommitted leaves (constants from
     # init) would make the second chunk call recompile
-    state = jax.device_put(init_batch(mx, params, keys), jax.devices()[0])
+    state = sharding.shard_rollouts(init_batch(mx, params, keys), mesh)
     parts = []
     done = 0
     while done < n_steps:
         state, rec = run_chunk_batch(mx, params, state, chunk_steps, v_slip)
-        parts.append(_to_numpy(jax.device_get(rec)))
+        parts.append({k: v[:n] for k, v in _to_numpy(jax.device_get(rec)).items()})
         done += chunk_steps
         if on_chunk is not None:
             on_chunk(min(done, n_steps))
@@ -372,6 +389,7 @@ def generate_dataset(
     v_slip: float = labels.V_SLIP_MPS,
     noise_scale: float = 1.0,
     on_progress=None,
+    devices: sharding.Devices = None,
 ) -> dict:
     """Simulates a scenario and writes it as a dataset (``jaxslip.data``).
 
@@ -380,17 +398,26 @@ def generate_dataset(
     already on disk are skipped. The last batch is padded to ``batch`` with
     repeats (so nothing recompiles) and the padding is dropped.
 
+    With several devices, each simulates one batch (chunk) at a time, so D
+    devices run D chunks at once. Every device then runs the program one
+    device runs on ``batch`` rollouts, and the chunks on disk are the same,
+    bit for bit, on any number of devices (the same seed gives the same
+    rollouts; a run may be resumed on other devices). The manifest's
+    ``device`` records the devices used (``devices_used``).
+
     Args:
       out_dir: dataset directory.
       scenario: a name of ``scenarios.SCENARIOS``.
       rollouts: number of rollouts N.
       seconds: duration of each rollout [s].
       seed: dataset seed; rollout i depends only on (seed, i).
-      batch: rollouts simulated at once.
+      batch: rollouts per chunk, simulated at once on each device.
       chunk_steps: physics steps per compiled time chunk.
       v_slip: slip label threshold [m/s].
       noise_scale: presets only: multiplies the sensor noise levels.
       on_progress: optional callback ``on_progress(rollout_steps_done, total)``.
+      devices: device selection (``sharding.rollout_mesh``; default: all
+        local devices).
 
     Returns:
       The final manifest (dict).
@@ -398,6 +425,7 @@ def generate_dataset(
     from jaxslip import data as dataset
     from jaxslip.model import scenarios
 
+    mesh = sharding.rollout_mesh(devices)
     n_steps = int(round(seconds / hyq.TIMESTEP_S))
     config = {
         "batch_independent": True,
@@ -423,30 +451,51 @@ def generate_dataset(
             "fall_angle_rad": FALL_ANGLE_RAD,
         },
         "versions": dataset.versions(),
-        "device": dataset.device_info(),
+        "device": dataset.device_info(mesh),
     }
     writer = dataset.DatasetWriter(out_dir, header)
     mx = make_model()
     total = rollouts * n_steps
     n_batches = -(-rollouts // batch)
-    for b in range(n_batches):
+
+    def chunk_rollouts(b):
         first = b * batch
-        count = min(batch, rollouts - first)
-        if writer.has_chunk(b):
-            if on_progress is not None:
-                on_progress((first + count) * n_steps, total)
-            continue
         idx = np.arange(first, first + batch)
-        idx = np.where(idx < rollouts, idx, first)  # pad with a repeat
-        params = scenarios.rollout_params(scenario, seed, idx, seconds, noise_scale)
-        keys = scenarios.sim_keys(seed, idx)
+        return np.where(idx < rollouts, idx, first), min(batch, rollouts - first)  # pad: repeat
 
-        def progress(steps, first=first, count=count):
+    done = 0  # rollouts on disk
+    todo = []
+    for b in range(n_batches):
+        if writer.has_chunk(b):
+            done += chunk_rollouts(b)[1]
             if on_progress is not None:
-                on_progress(first * n_steps + count * steps, total)
+                on_progress(done * n_steps, total)
+        else:
+            todo.append(b)
+    # one chunk per device at a time: every device simulates exactly ``batch``
+    # rollouts, the program one device runs, so the chunks are the same on any
+    # number of devices; a short group repeats its first chunk (results dropped)
+    n_dev = mesh.devices.size
+    for g in range(0, len(todo), n_dev):
+        group = todo[g : g + n_dev]
+        chunks = [chunk_rollouts(b) for b in group]
+        padded = chunks + [chunks[0]] * (n_dev - len(group))
+        # params and keys chunk by chunk, exactly as on one device
+        params = jax.tree.map(
+            lambda *x: jnp.concatenate(x),
+            *(scenarios.rollout_params(scenario, seed, i, seconds, noise_scale) for i, _ in padded),
+        )
+        keys = jnp.concatenate([scenarios.sim_keys(seed, i) for i, _ in padded])
+        count = sum(c for _, c in chunks)
 
-        out = simulate_batch(mx, params, keys, n_steps, chunk_steps, v_slip, progress)
-        arrays = {k: (v if k == "t" else v[:count]) for k, v in out.items()}
-        arrays["rollout_index"] = idx[:count].astype(np.int64)
-        writer.write_chunk(b, arrays)
+        def progress(steps, done=done, count=count):
+            if on_progress is not None:
+                on_progress(done * n_steps + count * steps, total)
+
+        out = simulate_batch(mx, params, keys, n_steps, chunk_steps, v_slip, progress, mesh)
+        for j, (b, (idx, c)) in enumerate(zip(group, chunks, strict=True)):
+            arrays = {k: (v if k == "t" else v[j * batch : j * batch + c]) for k, v in out.items()}
+            arrays["rollout_index"] = idx[:c].astype(np.int64)
+            writer.write_chunk(b, arrays)
+        done += count
     return writer.finish()
