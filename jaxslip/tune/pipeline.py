@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from jaxslip import data
+from jaxslip import data, sharding
 from jaxslip.detect import runtime
 from jaxslip.errors import InputError
 from jaxslip.tune import dataset, evaluate, report, sweep, tuner
@@ -47,6 +47,7 @@ def tune_dataset(
     grid: dict | None = report.DEFAULT_GRID,
     on_step: Callable[[dict], None] | None = None,
     on_stage: Callable[[str], None] | None = None,
+    devices: sharding.Devices = None,
 ) -> dict:
     """Tunes on a dataset, exports the SPEC §10 config, optionally writes the report.
 
@@ -63,11 +64,15 @@ def tune_dataset(
       grid: grid of the report's grid search (None: skip it).
       on_step: tuner progress callback (``tuner.tune``).
       on_stage: called with a short text as each stage starts.
+      devices: device selection (``sharding.rollout_mesh``; default: all
+        local devices); tuning and the report's grid search split rollouts
+        over them. Recorded in the provenance (``device.devices_used``).
 
     Returns:
       The summary dict (also ``report.json`` when ``report_dir`` is given).
     """
     stage = on_stage or (lambda _s: None)
+    mesh = sharding.rollout_mesh(devices)
     config = config or tuner.TunerConfig()
     data.writable_file(out_path, "--out")
     stage("loading data")
@@ -78,7 +83,7 @@ def tune_dataset(
     train, val = take(loaded.batch, tr), take(loaded.batch, va)
     init = init or tuner.THESIS_DEFAULTS["crawl"]
     stage("tuning")
-    result = tuner.tune(train, val, init, config, on_step=on_step)
+    result = tuner.tune(train, val, init, config, on_step=on_step, devices=mesh)
     eps_v = tuner.calibrate_float64(result.tunable, train)
     manifest = loaded.manifest
     provenance = _sanitize(
@@ -114,6 +119,7 @@ def tune_dataset(
             },
             "validation_metrics": result.val_metrics,
             "versions": data.versions(),
+            "device": data.device_info(mesh),
         }
     )
     cfg = tuner.to_config(result.tunable, eps_v, contact_f_min, provenance)
@@ -136,7 +142,7 @@ def tune_dataset(
     if report_dir is not None:
         stage("report: baselines and grid search")
         val_extra = {k: v[va] for k, v in loaded.extra.items()}
-        comparison = report.compare(result, cfg, train, val, val_extra, grid)
+        comparison = report.compare(result, cfg, train, val, val_extra, grid, mesh)
         summary["comparison"] = comparison
         summary = _sanitize(summary)
         report.write_report(report_dir, summary, report.figures(result, comparison))
@@ -176,6 +182,7 @@ def sweep_dataset(
     contact_source: str = "estimated",
     block_size: int = 8,
     on_block: Callable[[int, int], None] | None = None,
+    devices: sharding.Devices = None,
 ) -> pathlib.Path:
     """Resumable sweep of the hard detector on a dataset (``jaxslip sweep``), with heatmaps.
 
@@ -190,10 +197,14 @@ def sweep_dataset(
       contact_source: detector contact input.
       block_size: grid points per vmapped block.
       on_block: progress callback.
+      devices: device selection (``sharding.rollout_mesh``; default: all
+        local devices) the rollouts are split over; recorded per run in
+        ``OUT/provenance.json``.
 
     Returns:
       Path of ``results.csv``.
     """
+    mesh = sharding.rollout_mesh(devices)
     cfg = runtime.load_config(config_path) if config_path else None
     base = (
         params_mod.as_floats(tuner.THESIS_DEFAULTS["crawl"])
@@ -224,9 +235,11 @@ def sweep_dataset(
         "config": str(config_path) if config_path else None,
         "eps_v": None if eps_v is None else eps_v.tolist(),
     }
+    provenance = {"tool": "jaxslip sweep", "versions": data.versions(),
+                  "device": data.device_info(mesh)}  # fmt: skip
     path = sweep.run_sweep(
         out_dir, points, loaded.batch, identity, bins, None, eps_v_mode, eps_v, block_size,
-        on_block,
+        on_block, mesh, provenance,
     )  # fmt: skip
     pngs = report.sweep_heatmaps(sweep.read_results(path), values)
     for name, png in pngs.items():

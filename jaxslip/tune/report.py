@@ -39,8 +39,12 @@ def _config(tunable: Tunable, eps_v, f_min: float) -> runtime.Config:
     return tuner.to_config(tunable, eps_v, f_min, {})
 
 
-def grid_search(train: Batch, val: Batch, grid: dict, block_size: int = 16) -> dict:
+def grid_search(
+    train: Batch, val: Batch, grid: dict, block_size: int = 16, mesh=None
+) -> dict:
     """Exhaustive grid search: ε_v calibrated on ``train``, scored on ``val`` (hard F1).
+
+    ``mesh``: rollout mesh ``val`` is split over (``sweep.grid_metrics``).
 
     Returns:
       dict with ``points`` (G, 4), ``val_f1`` (G,), ``best`` index, ``best_params``,
@@ -48,13 +52,14 @@ def grid_search(train: Batch, val: Batch, grid: dict, block_size: int = 16) -> d
     """
     points = sweep.parameter_grid(**grid)
     start = time.perf_counter()
+    val, masks = sweep.place_rollouts(val, None, mesh)
     f1 = []
     for first in range(0, points.shape[0], block_size):
         block = points[first : first + block_size]
         size = block.shape[0]
         if size < block_size:
             block = np.concatenate([block, np.repeat(block[-1:], block_size - size, 0)])
-        m = sweep.grid_metrics(block, val, calib=train)
+        m = sweep.grid_metrics(block, val, calib=train, bin_masks=masks, mesh=mesh)
         f1.append(np.asarray(m.f1)[:size, 0])
     f1 = np.concatenate(f1)
     seconds = time.perf_counter() - start
@@ -76,6 +81,7 @@ def compare(
     val: Batch,
     val_extra: dict | None,
     grid: dict | None = DEFAULT_GRID,
+    mesh=None,
 ) -> dict:
     """All comparisons of the report on the validation rollouts (module docstring).
 
@@ -87,6 +93,8 @@ def compare(
       val_extra: IMU / base arrays of the validation rollouts for the
         multi-leg baseline (``evaluate.baseline_flags``), or None to skip it.
       grid: grid for ``grid_search`` (None: no grid search).
+      mesh: rollout mesh the grid search and the precision-recall curve
+        split ``val`` over (``jaxslip.sharding``; None: unsharded).
 
     Returns:
       JSON-able dict: ``methods`` {name: metrics}, ``grid``, ``times_s``, ``pr_curve``.
@@ -112,7 +120,7 @@ def compare(
         methods["Focchi multi-leg (eps 1 m/s)"] = evaluate.flag_metrics(flags, val)
     out = {"methods": methods, "times_s": {"gradient_tuning": result.seconds}}
     if grid is not None:
-        gs = grid_search(train, val, grid)
+        gs = grid_search(train, val, grid, mesh=mesh)
         best = Tunable(*(np.float32(v) for v in gs["points"][gs["best"]]))
         cfg = _config(best, tuner.calibrate_float64(best, train), f_min)
         methods["grid search best (by val F1)"] = evaluate.evaluate_config(cfg, val)
@@ -128,7 +136,7 @@ def compare(
     pts = np.array(
         [[float(t.margin_m), p, float(t.eps_p), float(t.lowpass_cutoff_hz)] for p in PR_PERCENTILES]
     )
-    m = sweep.grid_metrics(pts, val, calib=train)
+    m = sweep.grid_metrics(pts, val, calib=train, mesh=mesh)
     out["pr_curve"] = {
         "eps_v_percentile": list(PR_PERCENTILES),
         "precision": [evaluate._clean(x) for x in np.asarray(m.precision)[:, 0]],

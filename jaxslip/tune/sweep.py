@@ -19,7 +19,15 @@ Resumable output (``run_sweep``): ``OUT/sweep.json`` identifies the sweep
 ``OUT/blocks/block_NNNNN.csv`` atomically (temporary file + rename), so a
 killed run leaves whole blocks only; a restart computes the missing blocks,
 and ``OUT/results.csv`` is assembled from the blocks in grid order (no row
-lost or duplicated).
+lost or duplicated). ``OUT/provenance.json`` lists the runs (devices used,
+versions, blocks computed by each run).
+
+Several devices (``mesh``, ``jaxslip.sharding``): the evaluated rollouts are
+split over a 1-D mesh on the rollout axis, padded to a multiple of the device
+count with neutral rollouts (no contact, stance or label: they add nothing to
+any count, threshold or metric) and the points of a block are evaluated on
+all devices at once. Results equal the unsharded ones up to float32
+reordering of sums.
 """
 
 import csv
@@ -35,7 +43,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import data
+from jaxslip import data, sharding
 from jaxslip.detect import metrics
 from jaxslip.errors import InputError
 from jaxslip.tune import loss as loss_mod
@@ -148,6 +156,47 @@ _grid_jit = jax.jit(
 )
 
 
+def _pad_neutral(batch: Batch, masks: np.ndarray, size: int) -> tuple[Batch, np.ndarray]:
+    """Pads the rollouts to ``size`` with copies whose contact, stance and label are False."""
+    n = batch.label.shape[0]
+    if n == size:
+        return batch, masks
+    padded = Batch(batch.t, *sharding.pad_rollouts(tuple(batch[1:]), size))
+    real = (np.arange(size) < n)[:, None, None]
+    padded = padded._replace(
+        contact=padded.contact & real, stance=padded.stance & real, label=padded.label & real
+    )
+    masks = np.concatenate([masks, np.zeros((masks.shape[0], size - n), bool)], axis=1)
+    return padded, masks
+
+
+def _place(batch: Batch, mesh: sharding.Mesh) -> Batch:
+    """Rollouts split over the mesh (a no-op for arrays already placed so), ``t`` copied."""
+    return Batch(
+        sharding.replicate(jnp.asarray(batch.t), mesh),
+        *sharding.shard_rollouts(tuple(jnp.asarray(x) for x in batch[1:]), mesh),
+    )
+
+
+def place_rollouts(
+    evaluate: Batch, bin_masks: np.ndarray | None, mesh: sharding.Mesh | None
+) -> tuple[Batch, np.ndarray | None]:
+    """Pads (neutral rollouts) and splits ``evaluate`` over the mesh once, for many blocks.
+
+    ``grid_metrics`` does the same on every call; with its output it moves
+    nothing. None or one device: returned as they are.
+
+    Returns:
+      (evaluate, bin_masks), padded to a multiple of the device count.
+    """
+    if mesh is None or mesh.devices.size == 1:
+        return evaluate, bin_masks
+    n = evaluate.label.shape[0]
+    masks = np.ones((1, n), bool) if bin_masks is None else np.asarray(bin_masks, bool)
+    evaluate, masks = _pad_neutral(evaluate, masks, sharding.padded_size(n, mesh))
+    return _place(evaluate, mesh), masks
+
+
 def grid_metrics(
     points: np.ndarray,
     evaluate: Batch,
@@ -155,6 +204,7 @@ def grid_metrics(
     eps_v_mode: str = "calibrated",
     bin_masks: np.ndarray | None = None,
     eps_v: np.ndarray | None = None,
+    mesh: sharding.Mesh | None = None,
 ) -> metrics.Metrics:
     """Pooled SPEC §9 metrics of the hard detector at grid points, vmapped over the points.
 
@@ -165,6 +215,9 @@ def grid_metrics(
       eps_v_mode: one of ``EPS_V_MODES``.
       bin_masks: (B, N) bool rollout subsets (default: one subset, all rollouts).
       eps_v: (4,) absolute ε_v for ``"config"`` mode.
+      mesh: rollout mesh (``jaxslip.sharding``) to split ``evaluate`` over
+        (padded with neutral rollouts); ``calib`` is copied to every device.
+        None or one device: unsharded.
 
     Returns:
       ``Metrics`` with () fields expanded to (G, B).
@@ -174,11 +227,19 @@ def grid_metrics(
     n = evaluate.label.shape[0]
     masks = np.ones((1, n), bool) if bin_masks is None else np.asarray(bin_masks, bool)
     same = calib is None
-    ev = Batch(*(jnp.asarray(x) for x in evaluate))
-    cal = ev if same else Batch(*(jnp.asarray(x) for x in calib))
-    e = jnp.zeros(4) if eps_v is None else jnp.asarray(eps_v, jnp.result_type(float))
     dt = float(evaluate.t[1] - evaluate.t[0])
-    inputs = _BlockInputs(cal, ev, jnp.asarray(masks), e)
+    e = jnp.zeros(4) if eps_v is None else jnp.asarray(eps_v, jnp.result_type(float))
+    if mesh is not None and mesh.devices.size > 1:
+        ev, masks = _pad_neutral(evaluate, masks, sharding.padded_size(n, mesh))
+        ev = _place(ev, mesh)
+        cal = ev if same else sharding.replicate(Batch(*(jnp.asarray(x) for x in calib)), mesh)
+        masks = jax.device_put(jnp.asarray(masks), sharding.rollout_sharding(mesh, axis=1))
+        e = sharding.replicate(e, mesh)
+    else:
+        ev = Batch(*(jnp.asarray(x) for x in evaluate))
+        cal = ev if same else Batch(*(jnp.asarray(x) for x in calib))
+        masks = jnp.asarray(masks)
+    inputs = _BlockInputs(cal, ev, masks, e)
     pts = jnp.asarray(points, jnp.result_type(float))
     return _grid_jit(pts, inputs, dt, eps_v_mode, same)
 
@@ -236,6 +297,8 @@ def run_sweep(
     eps_v: np.ndarray | None = None,
     block_size: int = 8,
     on_block: Callable[[int, int], None] | None = None,
+    mesh: sharding.Mesh | None = None,
+    provenance: dict | None = None,
 ) -> pathlib.Path:
     """Runs (or resumes) a sweep; writes one CSV per block, then ``results.csv``.
 
@@ -251,6 +314,10 @@ def run_sweep(
       eps_v: (4,) absolute ε_v (``"config"`` mode).
       block_size: grid points evaluated at once (memory ~ block_size × data).
       on_block: progress callback ``on_block(blocks_done, blocks_total)``.
+      mesh: rollout mesh to split ``evaluate`` over (``grid_metrics``).
+      provenance: JSON-able record of this run (devices, versions), appended
+        to ``OUT/provenance.json`` with the blocks this run computed; not
+        part of the sweep's identity (a sweep may be resumed on other devices).
 
     Returns:
       Path of ``results.csv``.
@@ -283,7 +350,9 @@ def run_sweep(
     else:
         data.write_json(spec_path, ident)
     masks = np.stack([m for _, _, m in bins])
+    evaluate, masks = place_rollouts(evaluate, masks, mesh)
     n_blocks = -(-points.shape[0] // block_size)
+    runs, record = _start_run(out, provenance)
     for b in range(n_blocks):
         path = block_path(out, b)
         if not path.exists():
@@ -292,16 +361,36 @@ def run_sweep(
             size = block.shape[0]
             if size < block_size:  # pad so the last block does not recompile
                 block = np.concatenate([block, np.repeat(block[-1:], block_size - size, 0)])
-            m = grid_metrics(block, evaluate, calib, eps_v_mode, masks, eps_v)
+            m = grid_metrics(block, evaluate, calib, eps_v_mode, masks, eps_v, mesh)
             m = metrics.Metrics(*(np.asarray(x)[:size] for x in m))
             rows = _rows(block[:size], first, m, bins)
             data.atomic_write_bytes(path, lambda f, rows=rows: f.write(_csv_bytes(rows, False)))
+            if record is not None:
+                record["blocks_computed"].append(b)
+                data.write_json(out / "provenance.json", {"runs": runs})
         if on_block is not None:
             on_block(b + 1, n_blocks)
     parts = [block_path(out, b).read_bytes() for b in range(n_blocks)]
     result = out / "results.csv"
     data.atomic_write_bytes(result, lambda f: f.write(_csv_bytes([]) + b"".join(parts)))
     return result
+
+
+def _start_run(out: pathlib.Path, provenance: dict | None) -> tuple[list, dict | None]:
+    """Appends this run's record to ``OUT/provenance.json``; returns (runs, record)."""
+    if provenance is None:
+        return [], None
+    path = out / "provenance.json"
+    runs = []
+    if path.exists():
+        try:
+            runs = list(json.loads(path.read_text()).get("runs", []))
+        except (OSError, json.JSONDecodeError, AttributeError):
+            runs = []  # informative only: a damaged record is replaced
+    record = json.loads(json.dumps(provenance, default=float)) | {"blocks_computed": []}
+    runs.append(record)
+    data.write_json(path, {"runs": runs})
+    return runs, record
 
 
 def read_results(path: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -19,6 +19,13 @@ tuning stops after ``patience`` evaluations without improvement.
 
 Everything is reproducible from ``TunerConfig.seed`` (rollout minibatches are
 drawn from it; the train/validation split has its own seed).
+
+Several devices (``tune(devices=...)``, ``jaxslip.sharding``): the rollouts
+are copied to every device of a 1-D mesh and each step's minibatch, like
+the calibration and validation passes, is split over the devices on the
+rollout axis inside ``jit``; the loss and the metrics are sums and pooled
+percentiles over rollouts, so the result is the same up to float32
+reordering of those sums. One device runs exactly the unsharded programs.
 """
 
 import dataclasses
@@ -31,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxslip import sharding
 from jaxslip.detect import metrics as metrics_mod
 from jaxslip.detect import runtime
 from jaxslip.tune import loss as loss_mod
@@ -85,8 +93,28 @@ def temperature_schedule(config: TunerConfig) -> np.ndarray:
     return config.temperature_start * (config.temperature_end / config.temperature_start) ** k
 
 
-def make_update_step(optimizer: optax.GradientTransformation, kind: str) -> Callable:
+def _split(batch: Batch, mesh) -> Batch:
+    """Inside jit: the batch's rollout axis split over ``mesh`` (None: as it is)."""
+    if mesh is None:
+        return batch
+    return Batch(batch.t, *sharding.constrain_rollouts(tuple(batch[1:]), mesh))
+
+
+def _multi(mesh):
+    """The mesh if it has several devices, else None (one device: unsharded programs)."""
+    return mesh if mesh is not None and mesh.devices.size > 1 else None
+
+
+def make_update_step(
+    optimizer: optax.GradientTransformation, kind: str, mesh: sharding.Mesh | None = None
+) -> Callable:
     """The whole update step, jitted: soft loss, gradient, optax update.
+
+    Args:
+      optimizer: the optax optimiser.
+      kind: loss name (``loss.LOSSES``).
+      mesh: 1-D rollout mesh (``jaxslip.sharding``): the step's minibatch is
+        split over it; None: unsharded.
 
     Returns:
       ``step(u, opt_state, batch, index, temperature, scales) ->
@@ -98,7 +126,7 @@ def make_update_step(optimizer: optax.GradientTransformation, kind: str) -> Call
 
     def step(u, opt_state, batch: Batch, index, temperature, scales):
         traces[0] += 1  # runs at trace time only
-        sub = loss_mod.take(batch, index)
+        sub = _split(loss_mod.take(batch, index), mesh)
 
         def objective(u_):
             return loss_mod.loss(params_mod.to_constrained(u_), sub, temperature, scales, kind)
@@ -112,35 +140,46 @@ def make_update_step(optimizer: optax.GradientTransformation, kind: str) -> Call
     return jitted
 
 
-@jax.jit
-def _calibrate(tunable: Tunable, batch: Batch) -> jax.Array:
+@jax.jit(static_argnames="mesh")
+def _calibrate(tunable: Tunable, batch: Batch, mesh=None) -> jax.Array:
+    batch = _split(batch, mesh)
     dv_bar, _ = loss_mod.signals(batch, tunable)
     return loss_mod.calibrate_eps_v(dv_bar, batch.contact, tunable.eps_v_percentile)
 
 
-def calibrate(tunable: Tunable, batch: Batch) -> jax.Array:
+def calibrate(tunable: Tunable, batch: Batch, mesh: sharding.Mesh | None = None) -> jax.Array:
     """Per-leg absolute ε_v: p-th percentile of stance ΔV̄ over ``batch`` (SPEC §4).
 
     Args:
       tunable: parameters (m, p, f_c are used).
       batch: the calibration (training) rollouts.
+      mesh: rollout mesh to split the rollouts over (None: unsharded).
 
     Returns:
       (4,) ε_v.
     """
-    return _calibrate(tunable, batch)
+    return _calibrate(tunable, batch, _multi(mesh))
 
 
-@jax.jit
-def _hard_counts(tunable: Tunable, eps_v: jax.Array, batch: Batch, dt) -> metrics_mod.Metrics:
+@jax.jit(static_argnames="mesh")
+def _hard_counts(
+    tunable: Tunable, eps_v: jax.Array, batch: Batch, dt, mesh=None
+) -> metrics_mod.Metrics:
+    batch = _split(batch, mesh)
     flags = loss_mod.hard_flags(batch, tunable, eps_v)
     return metrics_mod.detection_metrics(flags, batch.label, batch.stance, dt)[1]
 
 
-def hard_metrics(tunable: Tunable, eps_v: jax.Array, batch: Batch) -> dict[str, float]:
-    """Pooled SPEC §9 metrics of the hard detector with absolute ε_v on ``batch``."""
+def hard_metrics(
+    tunable: Tunable, eps_v: jax.Array, batch: Batch, mesh: sharding.Mesh | None = None
+) -> dict[str, float]:
+    """Pooled SPEC §9 metrics of the hard detector with absolute ε_v on ``batch``.
+
+    ``mesh``: rollout mesh to split the rollouts over (None: unsharded).
+    """
     dt = float(batch.t[1] - batch.t[0])
-    m = _hard_counts(tunable, jnp.asarray(eps_v, jnp.result_type(float)), batch, dt)
+    eps_v = jnp.asarray(eps_v, jnp.result_type(float))
+    m = _hard_counts(tunable, eps_v, batch, dt, _multi(mesh))
     return {k: float(v) for k, v in m._asdict().items()}
 
 
@@ -217,6 +256,7 @@ def tune(
     init: Tunable,
     config: TunerConfig = TunerConfig(),
     on_step: Callable[[dict], None] | None = None,
+    devices: sharding.Devices = None,
 ) -> TuneResult:
     """Tunes m, p, ε_p and f_c of the thesis detector against the labels.
 
@@ -228,12 +268,18 @@ def tune(
       on_step: optional progress callback, called after each step with a dict
         (``step``, ``loss``, ``temperature``, and after evaluations
         ``val_f1``, ``best_val_f1``).
+      devices: device selection (``sharding.rollout_mesh``; default: all
+        local devices): minibatches, calibration and validation are split
+        over them on the rollout axis.
 
     Returns:
       ``TuneResult``.
     """
     start = time.perf_counter()
+    mesh = _multi(sharding.rollout_mesh(devices))
     train, val = (Batch(*(jnp.asarray(x) for x in b)) for b in (train, val))
+    if mesh is not None:
+        train, val = sharding.replicate((train, val), mesh)
     n_train = int(train.label.shape[0])
     size = n_train if config.batch_rollouts is None else min(config.batch_rollouts, n_train)
     temps = temperature_schedule(config)
@@ -242,7 +288,7 @@ def tune(
     optimizer = optax.adam(config.learning_rate)
     u = params_mod.to_unconstrained(init)
     opt_state = optimizer.init(u)
-    update = make_update_step(optimizer, config.loss)
+    update = make_update_step(optimizer, config.loss, mesh)
     key = jax.random.key(config.seed)
     history = {k: [] for k in ("step", "loss", "temperature")}
     history.update(
@@ -260,14 +306,14 @@ def tune(
     )
 
     def evaluate(step, tunable):
-        eps_v = calibrate(tunable, train)
-        m = hard_metrics(tunable, eps_v, val)
+        eps_v = calibrate(tunable, train, mesh)
+        m = hard_metrics(tunable, eps_v, val, mesh)
         history["eval_step"].append(step)
         history["val_f1"].append(_nan0(m["f1"]))
         history["val_precision"].append(m["precision"])
         history["val_recall"].append(m["recall"])
         history["val_event_recall"].append(m["event_recall"])
-        history["train_f1"].append(_nan0(hard_metrics(tunable, eps_v, train)["f1"]))
+        history["train_f1"].append(_nan0(hard_metrics(tunable, eps_v, train, mesh)["f1"]))
         return _nan0(m["f1"])
 
     best_tunable = init
@@ -299,14 +345,14 @@ def tune(
             on_step(info)
         if since_best >= config.patience:
             break
-    eps_v = calibrate(best_tunable, train)
+    eps_v = calibrate(best_tunable, train, mesh)
     return TuneResult(
         tunable=best_tunable,
         eps_v=np.asarray(eps_v),
         best_step=best_step,
         steps_run=steps_run,
         history=history,
-        val_metrics=hard_metrics(best_tunable, eps_v, val),
+        val_metrics=hard_metrics(best_tunable, eps_v, val, mesh),
         scales=np.asarray(scales),
         seconds=time.perf_counter() - start,
     )
