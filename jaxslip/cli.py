@@ -55,7 +55,13 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0, help="dataset seed")
     p.add_argument("--out", required=True, metavar="DIR", help="dataset directory")
-    p.add_argument("--batch", type=_positive_int, default=8, help="rollouts simulated at once")
+    p.add_argument(
+        "--batch",
+        type=_positive_int,
+        default=8,
+        help="rollouts per chunk, simulated at once on each device (N devices: N chunks)",
+    )
+    _add_devices(p)
     p.add_argument("--v-slip", type=_positive_float, default=0.05, help="slip threshold [m/s]")
     p.add_argument(
         "--noise-scale", type=_nonneg_float, default=1.0, help="presets: sensor noise multiplier"
@@ -114,6 +120,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--contact-f-min", type=_positive_float, default=50.0, help="F_min [N]")
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
+    _add_devices(p)
     p.set_defaults(func=_cmd_tune)
 
     # evaluate (issue 5): SPEC §9 metrics of a config on a dataset.
@@ -156,8 +163,26 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
     p.add_argument("--block", type=_positive_int, default=8, help="grid points per vmap block")
+    _add_devices(p)
     p.set_defaults(func=_cmd_sweep)
     return parser
+
+
+def _add_devices(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--devices",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="split the rollouts over the first N local JAX devices (default: all)",
+    )
+
+
+def _check_devices(args: argparse.Namespace) -> None:
+    """Refuses a --devices count the process lacks before any output starts."""
+    from jaxslip import sharding
+
+    sharding.local_devices(args.devices)
 
 
 def _scenario_names() -> tuple[str, ...]:
@@ -244,6 +269,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.scenario]
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError("--out", None, f"{args.out} exists and is not a directory")
+    _check_devices(args)
     total = args.rollouts * int(round(seconds * 1000))
     with tqdm(total=total, unit="step", unit_scale=True, desc=f"simulate {args.scenario}") as bar:
 
@@ -260,6 +286,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             v_slip=args.v_slip,
             noise_scale=args.noise_scale,
             on_progress=progress,
+            devices=args.devices,
         )
     c = manifest["counts"]
     print(
@@ -326,6 +353,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         )  # fmt: skip
     except ValueError as err:
         raise InputError("jaxslip tune", None, str(err)) from None
+    _check_devices(args)
     with tqdm(total=args.steps, unit="step", desc="tune") as bar:
 
         def on_step(info):
@@ -339,7 +367,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             args.data, args.out, args.report, config, args.contact, args.contact_f_min,
             args.val_fraction, args.split_seed, grid=None if args.no_grid else
             pipeline.report.DEFAULT_GRID, on_step=on_step,
-            on_stage=lambda s: bar.set_description(s),
+            on_stage=lambda s: bar.set_description(s), devices=args.devices,
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
@@ -383,6 +411,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         "eps_p": args.eps_p,
         "lowpass_cutoff_hz": args.cutoff,
     }
+    _check_devices(args)
     with tqdm(unit="block", desc="sweep") as bar:
 
         def on_block(done, total):
@@ -391,7 +420,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
         path = pipeline.sweep_dataset(
             args.data, args.out, grid, args.factors, args.eps_v_mode, args.config, args.contact,
-            args.block, on_block,
+            args.block, on_block, args.devices,
         )  # fmt: skip
     print(f"wrote {path}")
     return 0
