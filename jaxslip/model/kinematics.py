@@ -120,6 +120,22 @@ def leg_jacobian(q_leg: jax.Array, leg: int) -> jax.Array:
     return jax.jacfwd(leg_foot_position)(q_leg, leg)
 
 
+def _matmul(a: jax.Array, b: jax.Array) -> jax.Array:
+    """Product a @ b of small (..., n, k) and (..., k, m) matrices, as products and sums.
+
+    XLA makes every ``dot`` (here batched over the legs) a kernel of its own;
+    written elementwise, the 3x3 products fuse with their neighbours: the
+    controller step ran 2-3x faster on the CPU (``benchmarks/hlo_cost.py``).
+    Equal to ``a @ b`` up to round-off.
+    """
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
+
+
+def _matvec(a: jax.Array, v: jax.Array) -> jax.Array:
+    """Product a @ v of small (..., n, k) matrices and (..., k) vectors, elementwise."""
+    return jnp.sum(a * v[..., None, :], axis=-1)
+
+
 class LegKinematics(NamedTuple):
     """The four legs' link frames, feet and foot Jacobians at one q, all in B.
 
@@ -187,14 +203,14 @@ def leg_kinematics(q: jax.Array) -> LegKinematics:
         body_rot = jnp.asarray(chain.body_rot[:, j], dtype)
         if j == 0:  # the trunk frame is B itself
             pos = jnp.broadcast_to(body_pos, q_legs.shape)
-            rot = body_rot @ joint_rot[..., 0, :, :]
+            rot = _matmul(body_rot, joint_rot[..., 0, :, :])
         else:
-            pos = pos + jnp.einsum("...ij,...j->...i", rot, body_pos)
-            rot = rot @ body_rot @ joint_rot[..., j, :, :]
+            pos = pos + _matvec(rot, body_pos)
+            rot = _matmul(_matmul(rot, body_rot), joint_rot[..., j, :, :])
         rots.append(rot)
         poss.append(pos)
-        axes_b.append(jnp.einsum("...ij,...j->...i", rot, axes[:, j]))
-    foot = pos + jnp.einsum("...ij,...j->...i", rot, jnp.asarray(chain.foot_pos, dtype))
+        axes_b.append(_matvec(rot, axes[:, j]))
+    foot = pos + _matvec(rot, jnp.asarray(chain.foot_pos, dtype))
     jac = jnp.stack([jnp.cross(a, foot - p) for a, p in zip(axes_b, poss, strict=True)], -1)
     return LegKinematics(
         link_rot=jnp.stack(rots, -3),
@@ -235,7 +251,7 @@ def foot_velocities(q: jax.Array, qd: jax.Array, kin: LegKinematics | None = Non
     """
     jac = (leg_kinematics(q) if kin is None else kin).jac
     qd = jnp.asarray(qd, dtype=jac.dtype).reshape(qd.shape[:-1] + (4, 3))
-    return jnp.einsum("...ij,...j->...i", jac, qd)
+    return _matvec(jac, qd)
 
 
 def solve3(a: jax.Array, b: jax.Array) -> jax.Array:
