@@ -186,7 +186,7 @@ def signal_diagnostics(d, thesis, base, cfg):
     return {"eps_v": [float(v) for v in thesis["eps_v"]], "eps_p": cfg.eps_p, "per_leg": rows}
 
 
-def claim_c(d, thesis):
+def claim_c(d, thesis, flags=None):
     """Legs in stance that do not slip while another leg does (claim c).
 
     Counts their samples, how many have ΔV̄ > ε_v, and how many the thesis
@@ -196,6 +196,11 @@ def claim_c(d, thesis):
     stance = d["contact_est"]
     other = stance & ~slip & (slip.sum(1, keepdims=True) > 0)
     calm = stance & (slip.sum(1, keepdims=True) == 0)
+    if flags is not None:  # another config's flags (tuned): only the flag counts
+        return {
+            "flagged_while_other_slips": int((flags & other).sum()),
+            "samples_other_leg_slipping": int(other.sum()),
+        }
     over = (thesis["dv_bar"] > thesis["eps_v"][None, :]) & stance
     dv = thesis["dv_bar"]
     return {
@@ -393,6 +398,9 @@ def figures(d, thesis, base, cfg, out, scenario, tuned=None):
             ax.plot(t[s], x[s], ".", ms=3, color="tab:green", label="true slip")
             f = thesis["slip"][:, leg]
             ax.plot(t[f][::5], x[f][::5], "x", ms=4, color="tab:red", label="thesis flag")
+            if tuned is not None:
+                g = tuned[:, leg]
+                ax.plot(t[g][::5], x[g][::5], "1", ms=6, color="tab:brown", label="tuned flag")
             b = base["multi_leg"][:, leg] | base["one_leg"][:, leg]
             ax.plot(t[b][::5], x[b][::5], "+", ms=5, color="tab:purple",
                     label="Focchi flag (either)")  # fmt: skip
@@ -408,8 +416,8 @@ def figures(d, thesis, base, cfg, out, scenario, tuned=None):
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
     handles, names = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="outside lower center", ncol=5, fontsize=8)
-    fig.suptitle(f"{scenario}: foot positions with slips and flags")
+    fig.legend(handles, names, loc="outside lower center", ncol=6, fontsize=8)
+    fig.suptitle(f"{scenario}: foot positions with slips and flags (markers: every 5th sample)")
     fig.savefig(out / "feet.png", dpi=dpi)
 
 
@@ -477,13 +485,15 @@ def main(scenario: str, argv=None):
     results["claim_b"] = {
         name: dict(zip(("near_transitions", "all"), transition_false_alarms(flags, d), strict=True))
         for name, flags in (("thesis", thesis["slip"]), ("one_leg", base["one_leg"]),
-                            ("multi_leg", base["multi_leg"]))
-        if not (name == "one_leg" and base["one_leg_na"])
+                            ("multi_leg", base["multi_leg"]), ("tuned", tuned))
+        if not (name == "one_leg" and base["one_leg_na"]) and flags is not None
     }  # fmt: skip
     results["labels"] = label_check(d, scenario)
     # claim (c): legs in stance that do not slip while another leg slips: ΔV̄
     # rises, ΔP should keep their flags at 0
     results["claim_c"] = claim_c(d, thesis)
+    if tuned is not None:
+        results["claim_c_tuned"] = claim_c(d, thesis, tuned)
     results["diagnostics"] = signal_diagnostics(d, thesis, base, cfg)
     with open(out / "claims.json", "w") as f:
         json.dump(results, f, indent=2)
