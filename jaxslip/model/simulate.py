@@ -351,13 +351,15 @@ def simulate_batch(
     params, keys = sharding.pad_rollouts((params, keys), sharding.padded_size(n, mesh))
     mx = sharding.replicate(mx, mesh)
     params, keys = sharding.shard_rollouts((params, keys), mesh)
-    # commit every leaf to the mesh: uncommitted leaves (constants from
-    # init) would make the second chunk call recompile
+    # commit every leaf to the mesh, and put the state back there after each
+    # chunk: other placements (uncommitted constants from init, the shardings
+    # XLA picks for the outputs) would make the next chunk call recompile
     state = sharding.shard_rollouts(init_batch(mx, params, keys), mesh)
     parts = []
     done = 0
     while done < n_steps:
         state, rec = run_chunk_batch(mx, params, state, chunk_steps, v_slip)
+        state = sharding.shard_rollouts(state, mesh)
         parts.append({k: v[:n] for k, v in _to_numpy(jax.device_get(rec)).items()})
         done += chunk_steps
         if on_chunk is not None:
