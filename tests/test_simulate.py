@@ -258,3 +258,6 @@ def test_dataset_refuses_other_run_in_same_dir(tmp_path, mx):
     simulate.generate_dataset(tmp_path, **kw)
     with pytest.raises(InputError, match="different dataset"):
         simulate.generate_dataset(tmp_path, **{**kw, "seed": 1})
+    # another --batch would lay rollouts out differently: refused before any compile
+    with pytest.raises(InputError, match="different dataset"):
+        simulate.generate_dataset(tmp_path, **{**kw, "batch": 2 * BATCH})

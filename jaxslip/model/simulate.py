@@ -430,7 +430,10 @@ def generate_dataset(
     mesh = sharding.rollout_mesh(devices)
     n_steps = int(round(seconds / hyq.TIMESTEP_S))
     config = {
-        "batch_independent": True,
+        # float32 results differ with the batch size at round-off level (XLA
+        # compiles per shape), so the batch is part of the identity: a resume
+        # with another --batch is refused instead of mixing layouts
+        "batch_rollouts": int(batch),
         "chunk_steps": chunk_steps,
         "noise_scale": noise_scale,
         "timestep_s": hyq.TIMESTEP_S,
