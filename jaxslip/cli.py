@@ -63,9 +63,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     _add_devices(p)
     p.add_argument("--v-slip", type=_positive_float, default=0.05, help="slip threshold [m/s]")
-    p.add_argument(
-        "--noise-scale", type=_nonneg_float, default=1.0, help="sensor noise multiplier"
-    )
+    p.add_argument("--noise-scale", type=_nonneg_float, default=1.0, help="sensor noise multiplier")
     p.set_defaults(func=_cmd_simulate)
 
     # detect (issue 4): hard-threshold thesis detector on a robot log.
