@@ -416,7 +416,7 @@ def generate_dataset(
       batch: rollouts per chunk, simulated at once on each device.
       chunk_steps: physics steps per compiled time chunk.
       v_slip: slip label threshold [m/s].
-      noise_scale: presets only: multiplies the sensor noise levels.
+      noise_scale: multiplies the sensor noise levels (``scenarios.rollout_params``).
       on_progress: optional callback ``on_progress(rollout_steps_done, total)``.
       devices: device selection (``sharding.rollout_mesh``; default: all
         local devices).
