@@ -118,6 +118,7 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--contact-f-min", type=_positive_float, default=50.0, help="F_min [N]")
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
+    p.add_argument("--gait", choices=("crawl", "trot"), help="tune on this gait's rollouts only")
     _add_devices(p)
     p.set_defaults(func=_cmd_tune)
 
@@ -133,6 +134,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", required=True, metavar="OUT.json", help="metrics to write")
     p.add_argument("--eps-v-mode", choices=("config", "percentile"), default="config")
     p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
+    p.add_argument("--gait", choices=("crawl", "trot"), help="only this gait's rollouts")
     p.set_defaults(func=_cmd_evaluate)
 
     # sweep (issue 5): hard detector over a parameter grid and scenario factors.
@@ -365,7 +367,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             args.data, args.out, args.report, config, args.contact, args.contact_f_min,
             args.val_fraction, args.split_seed, grid=None if args.no_grid else
             pipeline.report.DEFAULT_GRID, on_step=on_step,
-            on_stage=lambda s: bar.set_description(s), devices=args.devices,
+            on_stage=lambda s: bar.set_description(s), devices=args.devices, gait=args.gait,
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
@@ -388,7 +390,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from jaxslip.tune import pipeline
 
     data.writable_file(args.json, "--json")
-    out = pipeline.evaluate_dataset(args.config, args.data, args.eps_v_mode, args.contact)
+    out = pipeline.evaluate_dataset(
+        args.config, args.data, args.eps_v_mode, args.contact, args.gait
+    )
     data.write_json(pathlib.Path(args.json), out)
     print(
         f"{args.data}: {out['n_rollouts']} valid rollouts ({out['n_invalid']} invalid skipped): "

@@ -93,3 +93,33 @@ def test_cli_evaluate_writes_spec_keys(tmp_path, capsys):
     (tmp_path / "c.json").write_text(json.dumps(cfg | {"margin_m": -1}))
     assert cli.main(args) == 2
     assert "margin_m" in capsys.readouterr().err
+
+
+def test_cli_evaluate_per_gait(tmp_path, capsys):
+    """--gait keeps one gait's rollouts; the two gaits' counts add up to the whole."""
+    d = tmp_path / "data"
+    write_dataset(d, seed=5, rollouts=4, samples=800, invalid=(2,))  # crawl 0; trot 1, 3
+    cfg = {
+        "schema_version": 1, "margin_m": 0.3, "eps_v": [0.8] * 4, "eps_v_percentile": 95.0,
+        "eps_p": 0.002, "lowpass_cutoff_hz": 20.0, "contact_f_min": 50.0, "provenance": {},
+    }  # fmt: skip
+    (tmp_path / "c.json").write_text(json.dumps(cfg))
+    out = {}
+    for gait in (None, "crawl", "trot"):
+        path = tmp_path / f"m_{gait}.json"
+        args = ["evaluate", "--config", str(tmp_path / "c.json"), "--data", str(d)]
+        args += ["--json", str(path), "--contact", "true"] + (["--gait", gait] if gait else [])
+        assert cli.main(args) == 0
+        out[gait] = json.loads(path.read_text())
+    assert (out["crawl"]["n_rollouts"], out["trot"]["n_rollouts"]) == (1, 2)
+    assert out["trot"]["gait"] == "trot" and out[None]["gait"] is None
+    for key in ("tp", "fp", "fn", "n_events"):
+        assert out["crawl"][key] + out["trot"][key] == out[None][key], key
+    assert out["trot"]["tp"] > 0
+    # a gait the dataset does not hold -> exit 2 with the reason
+    one = tmp_path / "one"
+    write_dataset(one, seed=5, rollouts=1, samples=800)  # a single crawl rollout
+    args = ["evaluate", "--config", str(tmp_path / "c.json"), "--data", str(one)]
+    args += ["--json", str(tmp_path / "x.json"), "--contact", "true", "--gait", "trot"]
+    assert cli.main(args) == 2
+    assert "no valid trot rollout" in capsys.readouterr().err

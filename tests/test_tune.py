@@ -178,6 +178,22 @@ def test_cli_tune_writes_config_and_report(synth, tmp_path, capsys):
         assert (rep / name).stat().st_size > 100
 
 
+def test_tune_one_gait(synth, tmp_path):
+    """--gait: tunes on that gait's rollouts only and records it."""
+    d, loaded, *_ = synth
+    cfg = tuner.TunerConfig(steps=10, batch_rollouts=2)
+    pipeline.tune_dataset(
+        str(d), str(tmp_path / "t.json"), config=cfg, contact_source="true", gait="trot",
+        val_fraction=0.3,
+    )  # fmt: skip
+    prov = runtime.load_config(tmp_path / "t.json").provenance
+    trot = set(loaded.rollout_index[loaded.factors["gait"] == "trot"].tolist())
+    used = set(prov["split"]["train_rollouts"]) | set(prov["split"]["val_rollouts"])
+    assert prov["data"]["gait"] == "trot" and used == trot and len(trot) >= 2
+    with pytest.raises(InputError, match="--gait"):
+        pipeline.tune_dataset(str(d), str(tmp_path / "u.json"), contact_source="true", gait="x")
+
+
 def test_report_grid_search_finds_best_point(synth):
     _, _, train, val = synth
     grid = {

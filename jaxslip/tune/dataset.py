@@ -179,6 +179,33 @@ def load(
     )
 
 
+GAITS = ("crawl", "trot")
+
+
+def select_gait(loaded: Loaded, gait: str | None, source: str = "--data") -> Loaded:
+    """The rollouts of one gait (``rollout_factors``' ``gait``), or all for None.
+
+    The thesis tunes crawl and trot separately (SPEC §4); one config for both
+    is a compromise, since trot's stance feet move differently in B.
+
+    Raises:
+      InputError: unknown gait, or no valid rollout of that gait.
+    """
+    if gait is None:
+        return loaded
+    if gait not in GAITS:
+        raise InputError("--gait", None, f"must be one of {GAITS}, got {gait!r}")
+    idx = np.where(loaded.factors["gait"] == gait)[0]
+    if len(idx) == 0:
+        raise InputError(source, "stance_planned", f"no valid {gait} rollout in the dataset")
+    return loaded._replace(
+        batch=Batch(loaded.batch.t, *(x[idx] for x in loaded.batch[1:])),
+        rollout_index=loaded.rollout_index[idx],
+        factors={k: v[idx] for k, v in loaded.factors.items()},
+        extra={k: v[idx] for k, v in loaded.extra.items()},
+    )
+
+
 def split_rollouts(n: int, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Random train/validation split by rollout, reproducible from ``seed``.
 

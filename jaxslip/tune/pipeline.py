@@ -48,6 +48,7 @@ def tune_dataset(
     on_step: Callable[[dict], None] | None = None,
     on_stage: Callable[[str], None] | None = None,
     devices: sharding.Devices = None,
+    gait: str | None = None,
 ) -> dict:
     """Tunes on a dataset, exports the SPEC §10 config, optionally writes the report.
 
@@ -67,6 +68,8 @@ def tune_dataset(
       devices: device selection (``sharding.rollout_mesh``; default: all
         local devices); tuning and the report's grid search split rollouts
         over them. Recorded in the provenance (``device.devices_used``).
+      gait: tune on this gait's rollouts only (``"crawl"`` or ``"trot"``;
+        None: all). Recorded in the provenance.
 
     Returns:
       The summary dict (also ``report.json`` when ``report_dir`` is given).
@@ -78,6 +81,7 @@ def tune_dataset(
     stage("loading data")
     keys = BASELINE_KEYS if report_dir is not None else ()
     loaded = dataset.load(data_dir, contact_source, contact_f_min, extra_keys=keys)
+    loaded = dataset.select_gait(loaded, gait, str(data_dir))
     n = loaded.batch.label.shape[0]
     tr, va = dataset.split_rollouts(n, val_fraction, split_seed)
     train, val = take(loaded.batch, tr), take(loaded.batch, va)
@@ -99,6 +103,7 @@ def tune_dataset(
                 "valid_rollouts": int(n),
                 "invalid_rollouts": loaded.n_invalid,
                 "contact_source": contact_source,
+                "gait": gait,
             },
             "split": {
                 "seed": split_seed,
@@ -150,18 +155,31 @@ def tune_dataset(
 
 
 def evaluate_dataset(
-    config_path: str, data_dir: str, eps_v_mode: str = "config", contact_source="estimated"
+    config_path: str,
+    data_dir: str,
+    eps_v_mode: str = "config",
+    contact_source="estimated",
+    gait: str | None = None,
 ) -> dict:
     """SPEC §9 metrics of a config on a dataset's valid rollouts (``jaxslip evaluate``).
 
+    Args:
+      config_path: SPEC §10 config.
+      data_dir: dataset directory.
+      eps_v_mode: ``"config"`` (absolute ε_v) or ``"percentile"`` (per rollout).
+      contact_source: detector contact input (``dataset.CONTACT_SOURCES``).
+      gait: evaluate this gait's rollouts only (None: all).
+
     Returns:
       dict with the pooled metrics at top level, ``per_leg`` {LF, RF, LH, RH},
-      and ``n_rollouts``, ``n_invalid``, ``eps_v_mode``, ``config``, ``data``.
+      and ``n_rollouts``, ``n_invalid``, ``eps_v_mode``, ``gait``, ``config``, ``data``.
     """
     cfg = runtime.load_config(config_path)
     loaded = dataset.load(data_dir, contact_source, cfg.contact_f_min)
+    loaded = dataset.select_gait(loaded, gait, str(data_dir))
     out = evaluate.evaluate_config(cfg, loaded.batch, eps_v_mode)
     out.update(
+        gait=gait,
         n_rollouts=int(loaded.batch.label.shape[0]),
         n_invalid=loaded.n_invalid,
         eps_v_mode=eps_v_mode,
