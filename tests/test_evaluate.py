@@ -8,6 +8,16 @@ from jaxslip import cli
 from jaxslip.tune import evaluate, loss
 
 DT = 0.001
+CONFIG = {  # a SPEC §10 config for the synthetic datasets
+    "schema_version": 1,
+    "margin_m": 0.3,
+    "eps_v": [0.8, 0.8, 0.8, 0.8],
+    "eps_v_percentile": 95.0,
+    "eps_p": 0.002,
+    "lowpass_cutoff_hz": 20.0,
+    "contact_f_min": 50.0,
+    "provenance": {},
+}
 
 
 def hand_batch():
@@ -58,16 +68,7 @@ def test_flag_high_before_event_is_not_a_detection():
 def test_cli_evaluate_writes_spec_keys(tmp_path, capsys):
     d = tmp_path / "data"
     write_dataset(d, seed=4, rollouts=4, samples=800, invalid=(2,))
-    cfg = {
-        "schema_version": 1,
-        "margin_m": 0.3,
-        "eps_v": [0.8, 0.8, 0.8, 0.8],
-        "eps_v_percentile": 95.0,
-        "eps_p": 0.002,
-        "lowpass_cutoff_hz": 20.0,
-        "contact_f_min": 50.0,
-        "provenance": {},
-    }
+    cfg = CONFIG
     (tmp_path / "c.json").write_text(json.dumps(cfg))
     out = tmp_path / "m.json"
     args = [
@@ -99,11 +100,7 @@ def test_cli_evaluate_per_gait(tmp_path, capsys):
     """--gait keeps one gait's rollouts; the two gaits' counts add up to the whole."""
     d = tmp_path / "data"
     write_dataset(d, seed=5, rollouts=4, samples=800, invalid=(2,))  # crawl 0; trot 1, 3
-    cfg = {
-        "schema_version": 1, "margin_m": 0.3, "eps_v": [0.8] * 4, "eps_v_percentile": 95.0,
-        "eps_p": 0.002, "lowpass_cutoff_hz": 20.0, "contact_f_min": 50.0, "provenance": {},
-    }  # fmt: skip
-    (tmp_path / "c.json").write_text(json.dumps(cfg))
+    (tmp_path / "c.json").write_text(json.dumps(CONFIG))
     out = {}
     for gait in (None, "crawl", "trot"):
         path = tmp_path / f"m_{gait}.json"

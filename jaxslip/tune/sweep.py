@@ -46,23 +46,14 @@ import numpy as np
 from jaxslip import data, sharding
 from jaxslip.detect import metrics
 from jaxslip.errors import InputError
+from jaxslip.tune import evaluate
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.loss import Batch
 from jaxslip.tune.params import Tunable
 
 PARAM_NAMES = ("margin_m", "eps_v_percentile", "eps_p", "lowpass_cutoff_hz")
 EPS_V_MODES = ("calibrated", "percentile", "config")
-METRIC_COLUMNS = (
-    "f1",
-    "precision",
-    "recall",
-    "event_recall",
-    "latency_ms_median",
-    "latency_ms_p95",
-    "false_alarms_per_min",
-    "flagged_fraction",
-    "n_events",
-)
+METRIC_COLUMNS = (*evaluate.METRIC_KEYS, "flagged_fraction", "n_events")
 COLUMNS = ("point", *PARAM_NAMES, "factor", "bin", "n_rollouts", *METRIC_COLUMNS)
 SPEED_EDGES_MPS = (0.0, 0.05, 0.2, 0.35, np.inf)
 ICE_MU_EDGES = (0.0, 0.06, 0.09, 0.12, 0.3, np.inf)  # last bin: no ice touched
