@@ -41,6 +41,7 @@ import json
 import os
 import re
 import tempfile
+import threading
 import time
 
 import jax
@@ -106,25 +107,48 @@ def rollout_args(mx, batch, seed=0, seconds=10.0, pkg="jaxslip"):
     return params, state
 
 
-def lower_full(mx, params, state, chunk, fields=None, pkg="jaxslip"):
-    """The full rollout chunk; ``fields`` None: the package's own default (old: all 21)."""
+def lower_full(mx, params, state, chunk, fields=None, pkg="jaxslip", precision="library"):
+    """The full rollout chunk; ``fields`` None: the package's own default (old: all 21).
+
+    ``precision``: "library" lowers with the package as it is (the working tree runs
+    its matrix products at ``simulate.MATMUL_PRECISION``; the old package, which sets
+    none, under that same setting, so the two differ in code only); None: JAX's
+    default (TF32 products on Ampere/Hopper GPUs), to show what the setting costs.
+    Callers hold ``LOWER_LOCK`` (the working tree's setting is a module global).
+    """
     import importlib
 
+    from jaxslip.model import simulate as lib_simulate
+
     simulate = importlib.import_module(f"{pkg}.model.simulate")
-    if fields is None:
-        return simulate.run_chunk_batch.lower(mx, params, state, chunk)
-    return simulate.run_chunk_batch.lower(mx, params, state, chunk, fields=tuple(fields))
+    kw = {} if fields is None else {"fields": tuple(fields)}
+    prec = lib_simulate.MATMUL_PRECISION if precision == "library" else precision
+    saved = lib_simulate.MATMUL_PRECISION
+    lib_simulate.MATMUL_PRECISION = prec
+    try:
+        with jax.default_matmul_precision(prec):
+            return simulate.run_chunk_batch.lower(mx, params, state, chunk, **kw)
+    finally:
+        lib_simulate.MATMUL_PRECISION = saved
 
 
-def bare_fn(chunk):
+LOWER_LOCK = threading.Lock()
+
+
+def bare_fn(chunk, precision="library"):
+    """``chunk`` vmapped ``mjx.step``s; matrix products as the rollout's (see lower_full)."""
+    from jaxslip.model import simulate
     from jaxslip.model._mjx import mjx
+
+    prec = simulate.MATMUL_PRECISION if precision == "library" else precision
 
     @jax.jit
     def run(mx, d):
         def body(d, _):
             return jax.vmap(mjx.step, in_axes=(None, 0))(mx, d), None
 
-        return jax.lax.scan(body, d, None, length=chunk)[0]
+        with jax.default_matmul_precision(prec):
+            return jax.lax.scan(body, d, None, length=chunk)[0]
 
     return run
 
@@ -430,6 +454,9 @@ def main():
     parser.add_argument("--study-seconds", type=float, default=10.0)
     parser.add_argument("--study-solvers", nargs="*", default=None)
     parser.add_argument("--study-out", default=None)
+    parser.add_argument(
+        "--tf32", action="store_true", help="also full and bare at JAX's default precision"
+    )
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--profile-solvers", nargs="*", default=None)
     parser.add_argument("--hlo-out", default=None, help="folder for gzipped optimised HLO")
@@ -476,20 +503,21 @@ def main():
     sb = args.solver_batch
     jobs = {}  # name -> dict(lower=thunk, args=(mx, params, state), batch, chunk, kind)
 
-    def add_full(name, sv, batch, chunk, fields, pkg="jaxslip", mx=None, seed=0, seconds=10.0):
+    def add_full(name, sv, batch, chunk, fields, pkg="jaxslip", mx=None, seed=0, seconds=10.0,
+                 precision="library"):  # fmt: skip
         label = solver_name(sv) if mx is None else f"{mx.opt.iterations}:{mx.opt.ls_iterations}"
         mx = models[sv] if mx is None else mx
         p, st = rollout_args(mx, batch, seed, seconds, pkg)
         jobs[name] = {
-            "lower": lambda: lower_full(mx, p, st, chunk, fields, pkg),
+            "lower": lambda: lower_full(mx, p, st, chunk, fields, pkg, precision),
             "args": (mx, p, st), "batch": batch, "chunk": chunk, "solver": label,
         }  # fmt: skip
 
-    def add_bare(name, sv, batch, sensors=False):
+    def add_bare(name, sv, batch, sensors=False, precision="library"):
         # the rollout's model has MuJoCo's sensor stage off; sensors=True: as shipped
         mx = mjx.put_model(c_model(sv)) if sensors else models[sv]
         jobs[name] = {
-            "lower": lambda: bare_fn(args.chunk).lower(mx, bare_data(batch)),
+            "lower": lambda: bare_fn(args.chunk, precision).lower(mx, bare_data(batch)),
             "args": (mx,), "batch": batch, "chunk": args.chunk, "solver": solver_name(sv),
         }  # fmt: skip
 
@@ -515,6 +543,9 @@ def main():
             add_full(f"full {solver_name(sv)} {sb}", sv, sb, args.chunk, curve_fields)
         if f"bare {solver_name(sv)} {sb}" not in jobs:
             add_bare(f"bare {solver_name(sv)} {sb}", sv, sb)
+    if args.tf32:  # JAX's default matmul precision: what the library's setting costs
+        add_full(f"full tf32 {sb}", None, sb, args.chunk, curve_fields, precision=None)
+        add_bare(f"bare tf32 {sb}", None, sb, precision=None)
     study_chunk = min(1000, int(round(args.study_seconds * 1000)))
     if args.study:
         for sv in study_solvers:
@@ -527,7 +558,9 @@ def main():
 
     def build(name):
         t0 = time.perf_counter()
-        c = jobs[name]["lower"]().compile()
+        with LOWER_LOCK:  # tracing is serial (module globals); compiles overlap
+            lowered = jobs[name]["lower"]()
+        c = lowered.compile()
         return name, c, time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -585,6 +618,16 @@ def main():
     result["bare_physics"] = [bare(f"bare {solver_name(None)} {b}") for b in sorted(args.bare)]
     result["bare_physics"] += [bare(n) for n in jobs if n.startswith("bare sensors-on")]
     save()
+    result["throughput"] = []
+    for b in sorted(args.batches):
+        try:
+            r, host = full(f"full {b}")
+            del host
+        except Exception as e:  # noqa: BLE001 - out of memory at the largest batches is data
+            r = {"batch": b, "program": f"full {b}", "error": repr(e)[:500]}
+            print("failed:", json.dumps(r), flush=True)
+        result["throughput"].append(r)
+        save()
     if args.study:
         n_chunks = int(round(args.study_seconds * 1000 / study_chunk))
         sp = jobs[f"study {solver_name(study_solvers[0])}"]["args"][1]
@@ -622,16 +665,11 @@ def main():
             with gzip.open(fn, "wt") as f:
                 f.write(compiled[name].as_text())
         save()
-    result["throughput"] = []
-    for b in sorted(args.batches):
-        r, host = full(f"full {b}")
-        result["throughput"].append(r)
-        del host
-        save()
     result["solvers"] = []
     for sv in solvers:
         name = f"full {solver_name(sv)} {sb}" if sv is not None else f"full {sb}"
-        r = next((x for x in result["throughput"] if x["program"] == name), None)
+        r = next((x for x in result["throughput"] if x["program"] == name and "error" not in x),
+                 None)  # fmt: skip
         if r is None and name not in jobs:
             continue  # no full program at this batch (--batches without it)
         if r is None:
@@ -643,6 +681,11 @@ def main():
                "full_over_bare": r["steps_per_s"] / rb["steps_per_s"], "full": r, "bare": rb,
                "c_mujoco": rc}  # fmt: skip
         result["solvers"].append(row)
+        save()
+    if args.tf32:
+        rf, _ = full(f"full tf32 {sb}")
+        rb = bare(f"bare tf32 {sb}")
+        result["tf32"] = {"full": rf, "bare": rb}
         save()
     result["memory_gib_end"] = memory_gib()
     result["total_wall_s"] = time.perf_counter() - t_start
@@ -671,6 +714,9 @@ def print_table(result, args):
     print(f"\nfull rollout (solver {result['default_solver']}, record {args.record})")
     print("batch  chunk  steps/s(best)  median      peak_GiB  record_GB  d2h_s")
     for r in result.get("throughput", []):
+        if "error" in r:
+            print(f"{r['batch']:6d} failed: {r['error'][:80]}")
+            continue
         print(
             f"{r['batch']:6d} {r['chunk_steps']:5d} {r['steps_per_s']:14.0f} "
             f"{r['steps_per_s_median']:10.0f}  "
@@ -685,6 +731,12 @@ def print_table(result, args):
         print(
             f"{r['solver']:6s} {r['full_steps_per_s']:10.0f} {r['bare_steps_per_s']:10.0f} "
             f"{r['full_over_bare']:6.2f} {c:10.0f}"
+        )
+    if "tf32" in result:
+        t = result["tf32"]
+        print(
+            f"JAX default precision (TF32 on GPU) at {sb}: full {t['full']['steps_per_s']:.0f}, "
+            f"bare {t['bare']['steps_per_s']:.0f} steps/s"
         )
     for name, st in result.get("study", {}).items():
         for g in ("crawl", "trot"):

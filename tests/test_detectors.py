@@ -203,3 +203,25 @@ def test_missing_input_names_key_and_detector(name, log):
         InputError, match=f"log.npz: {key}: missing \\(detector '{name}' needs it\\)"
     ):
         runtime.detect_log(broken, cfg, source="log.npz")
+
+
+def test_estimator_scan_unroll_changes_no_result(log, monkeypatch):
+    """``estimator.SCAN_UNROLL`` is speed only: unrolled scans give the same signals, flags."""
+    from jaxslip.detect import estimator
+
+    det = registry.get("estimator")
+    outs = []
+    for unroll in (1, 8):
+        monkeypatch.setitem(estimator.SCAN_UNROLL, jax.default_backend(), unroll)
+        assert estimator.scan_unroll() == unroll
+        with jax.enable_x64(True):
+            params = _params(det, jnp.float64)
+            sig, _ = det.signals(log, params)
+            flags, _ = det.flags(sig, params)
+        outs.append((sig, np.asarray(flags)))
+    (sig1, flags1), (sig8, flags8) = outs
+    assert flags1.any() and not flags1.all()
+    np.testing.assert_array_equal(flags8, flags1)
+    for a, b in zip(jax.tree.leaves(sig8), jax.tree.leaves(sig1), strict=True):
+        np.testing.assert_allclose(np.asarray(a, float), np.asarray(b, float), rtol=1e-12,
+                                   atol=1e-14)  # fmt: skip

@@ -35,6 +35,16 @@ from jax import lax
 from jaxslip import estimate
 from jaxslip.detect import core, signals
 
+# lax.scan unroll factor of the filter's and the rule's scans, per JAX backend (speed
+# only: the same arithmetic, fused across more steps). Each scan step is a handful of
+# small kernels; on a GPU their launches, not the arithmetic, set a step's cost.
+SCAN_UNROLL = {"cpu": 1}
+
+
+def scan_unroll() -> int:
+    """The unroll factor of this backend (``SCAN_UNROLL``; 1 where it names none)."""
+    return SCAN_UNROLL.get(jax.default_backend(), 1)
+
 
 class Params(NamedTuple):
     """Parameters of the estimator detector (SPEC §11 names and units).
@@ -168,7 +178,7 @@ def signals_fn(log: Mapping[str, jax.Array], params: Params, carry=None, tempera
         y = jnp.where(no_filter, speed, signals.lowpass_update(y, speed, a))
         return (state, y), (out, y)
 
-    (state, y), (out, speed) = lax.scan(step, (state0, y0), (inputs, gain))
+    (state, y), (out, speed) = lax.scan(step, (state0, y0), (inputs, gain), unroll=scan_unroll())
     sig = Signals(log["contact"], inputs.dt, speed, out.mahalanobis, out.weight,
                   out.base_vel_b, out.innovation_b)  # fmt: skip
     return sig, Carry(state, signals.LowpassCarry(y, t[-1]))
@@ -229,7 +239,7 @@ def flags_fn(sig: Signals, params: Params, temperature=None, carry=None):
         return (beta, count), beta
 
     dt = jnp.broadcast_to(sig.dt[:, None], sig.slip_speed.shape)
-    carry, flags = lax.scan(step, carry, (contact, sig.slip_speed, dt))
+    carry, flags = lax.scan(step, carry, (contact, sig.slip_speed, dt), unroll=scan_unroll())
     return flags, carry
 
 
