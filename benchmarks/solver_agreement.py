@@ -48,42 +48,18 @@ def sample_states(scenario, seconds, every, start_s):
     """Closed loop in C (converged solver); full states at every ``every``-th step."""
     import _csim
 
-    from jaxslip.model import controller, hyq, scenarios, simulate
+    from jaxslip.model import scenarios
 
     params = _csim.unbatch(scenarios.rollout_params(scenario, 0, np.arange(1), noise_scale=0.0))
-    model = c_model(*REFERENCE)
-    data = mujoco.MjData(model)
-    data.qpos[:] = np.asarray(simulate.initial_qpos(params.init_xy_w, params.init_yaw))
-    mujoco.mj_forward(model, data)
-    policy = _csim._jitted_policy()
-    feet = [model.geom(g).id for g in hyq.FOOT_GEOMS]
-    ctrl_state = controller.init_state(jnp.asarray(hyq.Q_NOMINAL, jnp.float32))
-    contact = np.ones(4, bool)
     out = []
-    for k in range(int(seconds * 1000)):
-        ctrl_state, tau, mu, _ = policy(
-            params,
-            ctrl_state,
-            data.qpos.astype(np.float32),
-            data.qvel.astype(np.float32),
-            data.qfrc_bias.astype(np.float32),
-            jnp.asarray(contact),
-            np.float32(k * model.opt.timestep),
-        )
-        model.geom_friction[feet, 0] = np.asarray(mu)
-        data.ctrl[:] = np.asarray(tau)
+
+    def keep(k, data, mu):
         if k >= start_s * 1000 and k % every == 0:
-            out.append(
-                {
-                    "qpos": data.qpos.copy(),
-                    "qvel": data.qvel.copy(),
-                    "warm": data.qacc_warmstart.copy(),
-                    "ctrl": data.ctrl.copy(),
-                    "mu": np.asarray(mu, np.float64).copy(),
-                }
-            )
-        mujoco.mj_step(model, data)
-        contact = _csim.foot_normal_forces(model, data) > 10.0
+            out.append({"qpos": data.qpos.copy(), "qvel": data.qvel.copy(),
+                        "warm": data.qacc_warmstart.copy(), "ctrl": data.ctrl.copy(),
+                        "mu": np.asarray(mu, np.float64).copy()})  # fmt: skip
+
+    _csim.closed_loop(params, int(seconds * 1000), c_model(*REFERENCE), on_step=keep)
     return out
 
 

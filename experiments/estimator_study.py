@@ -31,6 +31,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from stance_gains import lowpass  # experiments/, the script folder
 
 from jaxslip import estimate, rotations
 from jaxslip.data import load_rollouts
@@ -41,16 +42,6 @@ jax.config.update("jax_enable_x64", True)
 
 ICE_MU = 0.3
 CUTOFF_HZ = 20.0
-
-
-def lowpass(x: np.ndarray, dt: float, cutoff_hz: float = CUTOFF_HZ) -> np.ndarray:
-    """SPEC §10 first-order filter along axis 1 (y_0 = x_0)."""
-    a = dt / (1.0 / (2 * np.pi * cutoff_hz) + dt)
-    y = np.empty_like(x)
-    y[:, 0] = x[:, 0]
-    for k in range(1, x.shape[1]):
-        y[:, k] = y[:, k - 1] + a * (x[:, k] - y[:, k - 1])
-    return y
 
 
 def separation(score: np.ndarray, label: np.ndarray) -> tuple[float, float, float]:
@@ -101,7 +92,7 @@ def horizontal_rmse(vel_b: np.ndarray, rot: np.ndarray, truth_w: np.ndarray, sel
 
 def evaluate(d, inputs, params, groups, dt):
     vel_b, speed, weight = (np.asarray(x) for x in _filter(inputs, params))
-    s = lowpass(speed, dt)
+    s = lowpass(speed, CUTOFF_HZ, dt)
     stance, label = d["contact_true"], d["slip_label"]
     res = {}
     for name, sel in groups["gait"].items():
@@ -122,7 +113,7 @@ def cutoff_sweep(d, inputs, params, groups, dt, cutoffs=(10.0, 20.0, 50.0, 100.0
     out = {}
     print("\nlow-pass cut-off [Hz] vs best F1 (estimated contact, defaults)")
     for fc in cutoffs:
-        s = speed if fc is None else lowpass(speed, dt, fc)
+        s = speed if fc is None else lowpass(speed, fc, dt)
         row = {}
         for name, sel in groups["gait"].items():
             if sel.any():

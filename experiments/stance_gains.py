@@ -45,13 +45,12 @@ SETTINGS = [
 
 
 def lowpass(x: np.ndarray, cutoff_hz: float, dt: float = 1e-3) -> np.ndarray:
-    """SPEC §10 first-order filter along axis 1."""
-    a = dt / (1.0 / (2 * np.pi * cutoff_hz) + dt)
-    y = np.empty_like(x)
-    y[:, 0] = x[:, 0]
-    for k in range(1, x.shape[1]):
-        y[:, k] = y[:, k - 1] + a * (x[:, k] - y[:, k - 1])
-    return y
+    """SPEC §10 first-order filter along axis 1 (rollouts first): ``signals.lowpass``."""
+    from jaxslip.detect import signals
+
+    t = jnp.arange(x.shape[1]) * dt
+    y = jax.vmap(lambda xi: signals.lowpass(xi, t, cutoff_hz, method="scan"))(jnp.asarray(x))
+    return np.asarray(y)
 
 
 def auc(score: np.ndarray, positive: np.ndarray) -> float:

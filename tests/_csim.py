@@ -56,7 +56,7 @@ def foot_normal_forces(model, data):
     return out
 
 
-def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None):
+def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None, on_step=None):
     """One rollout in C MuJoCo with the JAX planner/controller in the loop.
 
     Args:
@@ -66,6 +66,8 @@ def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None):
       set_foot_friction: set foot geom friction from the patch map each step
         (the simulator's mechanism); False for models with real tiled patches.
       push: optional (start_step, stop_step, force_w (3,)) applied to the trunk.
+      on_step: optional ``on_step(k, data, mu)``, called with the step's inputs set,
+        just before ``mj_step``.
 
     Returns:
       dict of per-step arrays: qpos, tau, contact_force_n, foot_vel_w, foot_mu,
@@ -101,6 +103,8 @@ def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None):
             data.xfrc_applied[trunk, :3] = push[2]
         rec["qpos"].append(data.qpos.copy())
         rec["foot_pos_w"].append(data.geom_xpos[foot_ids].copy())
+        if on_step is not None:
+            on_step(k, data, mu)
         mujoco.mj_step(model, data)
         normal = foot_normal_forces(model, data)
         contact = normal > labels.F_CONTACT_MIN_N
