@@ -14,6 +14,9 @@ Measures, in one process, on the first device:
   every setting in ``--study-solvers``): valid fraction per gait, per-leg
   slip-label fraction of true-contact samples and SPEC §8 event counts; the
   per-rollout counts go to ``--study-out`` (npz) for the paired comparison;
+* ``--tf32``: the full rollout and bare ``mjx.step`` at ``--solver-batch`` once more
+  at JAX's default matmul precision (TF32 products on Ampere/Hopper GPUs; the library
+  asks for full float32, ``simulate.MATMUL_PRECISION``), to show what that costs;
 * ``--profile``: a ``jax.profiler`` trace of one chunk at ``--solver-batch``
   for each setting in ``--profile-solvers``; kernel time (GPU) or XLA thunk
   time (CPU) summed by the ``jax.named_scope`` of each op (``simulate.step``:
@@ -29,7 +32,9 @@ release the GIL), and only then timed, one at a time. Writes JSON to
         --profile --out bench.json
 
 ``--ref-dir REF``: a folder holding an older revision's ``jaxslip`` as package
-``jaxslip_ref`` (``hlo_cost.unpack_ref``), timed beside the working tree.
+``jaxslip_ref`` (``hlo_cost.unpack_ref``), timed beside the working tree and lowered
+at the working tree's matmul precision, so the two differ in code only. Bare steps
+use that precision too.
 """
 
 import argparse
