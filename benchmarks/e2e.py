@@ -4,8 +4,9 @@ Runs the command ``--runs`` times in fresh processes with one compilation
 cache folder that starts empty: the first run is cold (it compiles and fills
 the cache), the later ones are warm (they load the compiled programs).
 Each run's wall time covers the whole process (imports, device start,
-simulation, tuning, the exported config). Writes JSON to ``--out`` and each
-run's output to ``--logs``. Usage (GPU)::
+simulation, tuning, the exported config); ``stage_s`` is the split that
+``jaxslip tune`` prints (simulate, load, tune, calibrate and validate).
+Writes JSON to ``--out`` and each run's output to ``--logs``. Usage (GPU)::
 
     python benchmarks/e2e.py --rollouts 4096 --seconds 10 --out e2e.json
 """
@@ -55,10 +56,13 @@ def main():
         with open(log) as f:
             text = f.read()
         stages = re.findall(r"([\w ]+?):\s+100%.*?\[(\d+:\d+)<", text.replace("\r", "\n"))
+        timing = re.search(r"^time: (.*)$", text, flags=re.M)  # jaxslip tune's stage times
+        stage_s = dict(re.findall(r"([a-z ]+?) ([\d.]+) s", timing.group(1))) if timing else {}
         n_cache = sum(len(f) for _, _, f in os.walk(cache))
         run = {"run": k, "cache": "cold" if k == 0 else "warm", "wall_s": wall,
                "returncode": proc.returncode, "exported": os.path.exists(out),
                "cache_files_after": n_cache, "progress_bars": stages,
+               "stage_s": {k.strip(): float(v) for k, v in stage_s.items()},
                "last_lines": text.strip().splitlines()[-4:]}  # fmt: skip
         result["runs"].append(run)
         print(json.dumps(run), flush=True)

@@ -8,6 +8,7 @@ of type ``InputError`` become one line on stderr and exit status 2.
 import argparse
 import os
 import sys
+import time
 
 from jaxslip import __version__, compile_cache
 from jaxslip.errors import InputError
@@ -446,7 +447,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
     registry.get(args.detector, "--detector")  # before any simulation
     out = data.writable_file(args.out, "--out")
+    t0 = time.perf_counter()
     source = args.data if args.simulate is None else _simulate_in_process(args)
+    sim_s = None if args.simulate is None else time.perf_counter() - t0
     with tqdm(total=args.steps, unit="step", desc="tune") as bar:
 
         def on_step(info):
@@ -465,6 +468,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
+    timing = {"simulate": sim_s, **summary["timing_s"]} if sim_s else summary["timing_s"]
+    print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items()))
     print(f"tuned {m['detector']}: {_format_params(m['params'])}")
     if "comparison" in summary:
         for name, r in summary["comparison"]["methods"].items():

@@ -354,7 +354,7 @@ def test_dataset_refuses_other_run_in_same_dir(tmp_path, mx):
         generate.generate_dataset(tmp_path, **{**kw, "record": "all"})
 
 
-def test_cli_tune_simulates_in_process(tmp_path, monkeypatch):
+def test_cli_tune_simulates_in_process(tmp_path, monkeypatch, capsys):
     """``jaxslip tune --simulate``: no dataset read; ``--save-data`` writes one."""
     monkeypatch.setenv("JAXSLIP_CACHE_DIR", "off")
     out = tmp_path / "tuned.json"
@@ -362,6 +362,7 @@ def test_cli_tune_simulates_in_process(tmp_path, monkeypatch):
             "--sim-seed", "3", "--sim-batch", "4", "--steps", "2", "--eval-every", "1",
             "--contact", "true", "--out", str(out), "--save-data", str(tmp_path / "d")]  # fmt: skip
     assert cli.main(argv) == 0
+    assert "time: simulate " in capsys.readouterr().out  # then the tune stages
     cfg = __import__("json").loads(out.read_text())
     assert cfg["provenance"]["data"]["scenario"] == "random"
     assert dataset.load_manifest(tmp_path / "d")["complete"]

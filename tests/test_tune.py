@@ -238,6 +238,9 @@ def test_cli_tune_writes_config_and_report(synth, tmp_path, capsys):
     assert prov["tuner"]["seed"] == 0 and "jax" in prov["versions"]
     assert prov["tuner"]["per_leg"] is False and prov["tuner"]["window_s"] is None
     assert 0.0 <= prov["validation_metrics"]["f1"] <= 1.0
+    assert set(prov["timing_s"]) == {"load", "tune", "calibrate_and_validate"}
+    assert all(v > 0 for v in prov["timing_s"].values())
+    assert "time: load " in capsys.readouterr().out
     summary = json.loads((rep / "report.json").read_text())
     methods = summary["comparison"]["methods"]
     assert {"tuned", "Focchi multi-leg (eps 1 m/s)"} <= set(methods)

@@ -5,6 +5,7 @@ what it wrote; ``jaxslip.cli`` only parses arguments and prints.
 """
 
 import pathlib
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -117,6 +118,7 @@ def tune_dataset(
     mesh = sharding.rollout_mesh(devices)
     config = config or tuner.TunerConfig()
     data.writable_file(out_path, "out_path")
+    t_start = time.perf_counter()
     stage("loading data")
     inputs = list(det.inputs)
     if report_dir is not None:  # the reference methods the dataset has inputs for
@@ -128,8 +130,10 @@ def tune_dataset(
     tr, va = dataset.split_rollouts(n, val_fraction, split_seed)
     train, val = take(loaded.batch, tr), take(loaded.batch, va)
     init = core.make_params(det) if init is None else init
+    t_loaded = time.perf_counter()
     stage("tuning")
     result = tuner.tune(det, train, val, init, config, on_step=on_step, devices=mesh)
+    t_tuned = time.perf_counter()
     params = tuner.calibrate_float64(det, result.params, train)
     manifest = loaded.manifest
     provenance = _sanitize(
@@ -177,6 +181,11 @@ def tune_dataset(
     provenance["validation_metrics"] = _sanitize(
         {k: v for k, v in val_metrics.items() if k != "per_leg"}
     )
+    provenance["timing_s"] = {  # wall clock of this call's stages, compilation included
+        "load": t_loaded - t_start,
+        "tune": t_tuned - t_loaded,
+        "calibrate_and_validate": time.perf_counter() - t_tuned,
+    }
     cfg = tuner.to_config(det, params, contact_f_min, provenance)
     runtime.save_config(cfg, out_path)
     summary = {
@@ -184,6 +193,7 @@ def tune_dataset(
         "split": f"{len(tr)} training / {len(va)} validation rollouts (valid), "
         f"{loaded.n_invalid} invalid dropped; contact input: {contact_source}",
         "tuned": cfg.to_json() | {"provenance": None},
+        "timing_s": provenance["timing_s"],
         "history": result.history,
         "soft_hard_agreement": tuner.soft_hard_agreement(
             det, result.params, train, config.temperature_end, result.scales
