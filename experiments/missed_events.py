@@ -11,10 +11,23 @@ Result 2026-12-15 (``runs/tuned48_tied.json`` on ``runs/heldout64``): BENCHMARKS
 
 import argparse
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from jaxslip.detect import metrics, runtime
 from jaxslip.tune import dataset, evaluate
+
+
+def event_outcomes(flags, label, dt: float):
+    """Per sample of (T,) streams: at each SPEC §8 event start, its length [samples],
+    whether SPEC §9 counts it detected, and the share of it flagged (NaN elsewhere);
+    the evaluation's own rule (``metrics._stream_counts``)."""
+    c = metrics._stream_counts(flags, label, label, dt, metrics.MERGE_GAP_S,
+                               metrics.MIN_DURATION_S)  # fmt: skip
+    _, end, is_start = metrics._runs(metrics.slip_events(label, dt))
+    length = jnp.where(is_start, end - jnp.arange(label.shape[0]) + 1, 0)
+    return length, ~jnp.isnan(c.latency_s), c.flagged_fraction
 
 
 def main():
@@ -28,22 +41,14 @@ def main():
     flags = np.asarray(evaluate.detector_flags(cfg.det, cfg.params, batch, "config"))
     label, alpha = np.asarray(batch.label), np.asarray(batch.log["contact"])
     dt = float(np.asarray(batch.t[1] - batch.t[0]))
-    kinds, missed = {"detected": 0, "up before the start": 0, "never flagged": 0}, []
-    for n in range(label.shape[0]):
-        for leg in range(label.shape[2]):
-            ev = np.asarray(metrics.slip_events(label[n, :, leg], dt)).astype(np.int8)
-            edges = np.flatnonzero(np.diff(np.concatenate([[0], ev, [0]])))
-            f = flags[n, :, leg]
-            for a, z in zip(edges[::2], edges[1::2], strict=True):
-                before = f[a - 1] if a > 0 else False
-                rises = f[a:z] & ~np.concatenate([[before], f[a : z - 1]])
-                if rises.any():
-                    kinds["detected"] += 1
-                elif f[a:z].any():
-                    kinds["up before the start"] += 1
-                else:
-                    kinds["never flagged"] += 1
-                    missed.append((leg, (z - a) * dt * 1e3, alpha[n, a:z, leg].mean()))
+    per_stream = jax.jit(jax.vmap(jax.vmap(lambda f, y: event_outcomes(f, y, dt), in_axes=1)))
+    length, detected, fraction = (np.asarray(x) for x in per_stream(flags, label))  # (N, 4, T)
+    start = length > 0
+    kinds = {"detected": int((start & detected).sum()),
+             "up before the start": int((start & ~detected & (fraction > 0)).sum()),
+             "never flagged": int((start & (fraction == 0)).sum())}  # fmt: skip
+    missed = [(leg, length[n, leg, k] * dt * 1e3, alpha[n, k : k + length[n, leg, k], leg].mean())
+              for n, leg, k in zip(*np.nonzero(start & (fraction == 0)), strict=True)]  # fmt: skip
     print(f"{sum(kinds.values())} events:", kinds)
     if missed:
         m = np.array(missed)
