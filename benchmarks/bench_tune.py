@@ -11,10 +11,11 @@ and the tuned values, so the factors can be checked to tune the same thing.
     python benchmarks/bench_tune.py --rollouts 1024 --unroll 1 8 32 --out bench_tune.json \
         [-- --window-s 1 --batch-rollouts 128 --steps 40]
 
-Arguments after ``--`` are ``jaxslip tune`` settings (steps, window, batch, eval-every).
+Arguments after ``--`` are ``jaxslip tune`` settings (``--steps``, ``--window-s``, ...).
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import tempfile
@@ -23,22 +24,18 @@ import time
 import jax
 import numpy as np
 
-from jaxslip import data, generate
+from jaxslip import cli, data, generate
 from jaxslip.detect import estimator
 from jaxslip.tune import pipeline, tuner
 
 
 def tuner_config(extra: list[str]) -> tuner.TunerConfig:
-    ap = argparse.ArgumentParser(prog="tune settings")
-    ap.add_argument("--steps", type=int, default=40)
-    ap.add_argument("--window-s", type=float, default=1.0)
-    ap.add_argument("--batch-rollouts", type=int, default=128)
-    ap.add_argument("--eval-every", type=int, default=10)
-    a = ap.parse_args(extra)
-    return tuner.TunerConfig(
-        steps=a.steps, window_s=a.window_s, batch_rollouts=a.batch_rollouts,
-        eval_every=a.eval_every, patience=10**6,
-    )  # fmt: skip
+    """``jaxslip tune``'s settings from ``extra`` (after this benchmark's defaults); every
+    step runs (no early stop)."""
+    defaults = ["--steps", "40", "--window-s", "1", "--batch-rollouts", "128"]
+    argv = ["tune", "--data", "-", "--out", "-", *defaults, *extra]
+    config = cli.tuner_config(cli._build_parser().parse_args(argv))
+    return dataclasses.replace(config, patience=10**6)
 
 
 def timed_tune(source, config: tuner.TunerConfig) -> dict:

@@ -432,16 +432,9 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from jaxslip import data
-    from jaxslip.tune import pipeline, tuner
+    from jaxslip.tune import pipeline
 
-    try:
-        config = tuner.TunerConfig(
-            steps=args.steps, learning_rate=args.lr, loss=args.loss, eval_every=args.eval_every,
-            patience=args.patience, batch_rollouts=args.batch_rollouts, seed=args.seed,
-            window_s=args.window_s, burn_in_s=args.burn_in_s, per_leg=args.per_leg,
-        )  # fmt: skip
-    except ValueError as err:
-        raise InputError("jaxslip tune", None, str(err)) from None
+    config = tuner_config(args)
     _check_devices(args)
     from jaxslip.detect import registry
 
@@ -476,6 +469,20 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             print(f"  {name}: F1 {r['f1'] or 0:.3f}, event recall {r['event_recall'] or 0:.3f}")
     print(f"wrote {args.out}" + (f" and report in {args.report}" if args.report else ""))
     return 0
+
+
+def tuner_config(args: argparse.Namespace):
+    """The ``tuner.TunerConfig`` of parsed ``jaxslip tune`` arguments (bad values: exit 2)."""
+    from jaxslip.tune import tuner
+
+    try:
+        return tuner.TunerConfig(
+            steps=args.steps, learning_rate=args.lr, loss=args.loss, eval_every=args.eval_every,
+            patience=args.patience, batch_rollouts=args.batch_rollouts, seed=args.seed,
+            window_s=args.window_s, burn_in_s=args.burn_in_s, per_leg=args.per_leg,
+        )  # fmt: skip
+    except ValueError as err:
+        raise InputError("jaxslip tune", None, str(err)) from None
 
 
 def _format_params(params: dict) -> str:
