@@ -19,9 +19,12 @@ import pathlib
 
 CACHE_ENV = "JAXSLIP_CACHE_DIR"
 OFF = ("", "0", "off", "none", "false", "no")
-# cache every program that took at least this long to compile [s]; the small
-# ones compile faster than they load
-MIN_COMPILE_S = 1.0
+# cache every program, the small ones too [s of compile time]. JAX's default (1 s)
+# leaves out the ~200 small programs of a run (PRNG splits, scenario sampling,
+# metrics), and they are what a warm run then spends its time compiling: CPU,
+# `jaxslip tune --simulate` of 4 x 0.5 s, warm: 29.1 s with 1 s, 17.7 s with 0
+# (compile time in the process 13.0 -> 2.0 s; BENCHMARKS.md, issue 13)
+MIN_COMPILE_S = 0.0
 
 
 def default_dir(env: dict | None = None) -> pathlib.Path:

@@ -22,12 +22,15 @@ def test_cache_dir_from_the_environment(tmp_path):
 
 
 def test_a_second_process_loads_what_the_first_compiled(tmp_path):
-    """Process 1 compiles and writes the cache; process 2 finds the entry instead of compiling."""
+    """Process 1 compiles and writes the cache; process 2 finds the entry instead of compiling.
+
+    The program compiles in milliseconds: with the library's threshold
+    (``MIN_COMPILE_S``) small programs are cached too.
+    """
     code = (
         "import sys, jax, jax.numpy as jnp\n"
         "from jaxslip import compile_cache\n"
         "folder = compile_cache.enable()\n"
-        "jax.config.update('jax_persistent_cache_min_compile_time_secs', 0)\n"
         "from jax._src import compilation_cache as cc\n"
         "hits = []\n"
         "orig = cc.get_executable_and_time\n"
