@@ -50,6 +50,21 @@ def test_loader_drops_invalid_and_splits_by_rollout(synth):
     assert np.array_equal(a[0], b[0]) and not set(a[0]) & set(a[1])
 
 
+def test_loader_refuses_nan_in_a_valid_rollout_only(synth):
+    d, loaded, _, _ = synth
+    from jaxslip import data
+
+    keys = dataset._needed(DET.inputs, "true", ()) + ["t", "valid", "rollout_index"]
+    arrays = data.load_rollouts(d, keys)
+    bad = {**arrays, "foot_vel_b": arrays["foot_vel_b"].copy()}
+    bad["foot_vel_b"][5, 10, 0, 0] = np.nan  # rollout 5 is the invalid one
+    again = dataset.from_arrays(bad, DET.inputs, "true")
+    np.testing.assert_array_equal(again.batch.log["foot_vel_b"], loaded.batch.log["foot_vel_b"])
+    bad["foot_vel_b"][2, 10, 0, 0] = np.inf
+    with pytest.raises(InputError, match="foot_vel_b.*NaN or inf in a valid rollout"):
+        dataset.from_arrays(bad, DET.inputs, "true", source="synth")
+
+
 def test_calibration_is_pooled_numpy_percentile(synth):
     _, _, train, _ = synth
     p = core.make_params(DET, margin_m=0.3, eps_v_percentile=95.0, eps_p=0.01)

@@ -91,16 +91,20 @@ SHAPES = {
 }
 
 
-def _check(arrays: dict, source: str, n: int, t_len: int) -> None:
+def _check_shapes(arrays: dict, source: str, n: int, t_len: int) -> None:
     for key, shape in SHAPES.items():
         if key in arrays and arrays[key].shape != (n, t_len) + shape:
             raise InputError(
                 source, key, f"must have shape {(n, t_len) + shape}, got {arrays[key].shape}"
             )
-    for key, value in arrays.items():
+
+
+def _check_finite(valid_arrays: dict, source: str) -> None:
+    """Every float array of the valid rollouts (already selected) is finite."""
+    for key, value in valid_arrays.items():
         if key in ("t", "valid", "rollout_index", "gait") or value.dtype == bool:
             continue
-        if not np.all(np.isfinite(value[arrays["valid"]])):
+        if not np.isfinite(value).all():
             raise InputError(source, key, "NaN or inf in a valid rollout")
 
 
@@ -193,10 +197,13 @@ def from_arrays(
     n = valid.shape[0]
     if t.ndim != 1 or t.shape[0] < 2 or not np.all(np.diff(t) > 0):
         raise InputError(source, "t", "must be (T,) strictly increasing with T >= 2")
-    _check(arrays, source, n, t.shape[0])
+    _check_shapes(arrays, source, n, t.shape[0])
     if not valid.any():
         raise InputError(source, "valid", f"no valid rollout among {n}")
-    arrays = {k: (v if k == "t" else v[valid]) for k, v in arrays.items()}
+    # one copy of the valid rollouts (none if all are), checked after selection
+    if not valid.all():
+        arrays = {k: (v if k == "t" else v[valid]) for k, v in arrays.items()}
+    _check_finite(arrays, source)
     if contact_source == "estimated":
         contact = estimate_contact(
             arrays["q"], arrays["qd"], arrays["tau"], arrays["gravity_b"], contact_f_min
