@@ -65,6 +65,66 @@ def test_loader_refuses_nan_in_a_valid_rollout_only(synth):
         dataset.from_arrays(bad, DET.inputs, "true", source="synth")
 
 
+def test_bucket_sizes_round_up_by_at_most_an_eighth():
+    sizes = [tuner.bucket_size(n) for n in range(1, 5000)]
+    for n, b in zip(range(1, 5000), sizes, strict=True):
+        assert n <= b <= max(n, n * 9 // 8 + 1), (n, b)
+    assert sizes == sorted(sizes) and sizes[:16] == list(range(1, 17))
+    assert tuner.bucket_size(3044) == tuner.bucket_size(3048) == 3072
+    assert tuner.bucket_size(1015) == tuner.bucket_size(1016) == 1024
+
+
+SENSITIVE = {
+    "thesis": {"eps_v_percentile": 93.0, "eps_p": 0.004},
+    "focchi_one_leg": {"eps": 0.1},
+    "focchi_multi_leg": {"eps": 0.1},
+    "estimator": {"threshold_mps": 0.03},
+}
+
+
+@pytest.mark.parametrize("name", sorted(SENSITIVE))
+def test_padding_rollouts_are_inert(synth, name):
+    """Calibration, soft scales, metrics and soft/hard agreement ignore the padding."""
+    from jaxslip.detect import registry
+
+    d, *_ = synth
+    det = registry.get(name)
+    batch = tuner._to_jax(dataset.load(d, det.inputs, "true").batch)
+    padded = tuner.pad_rollouts(batch, dataset.n_rollouts(batch) + 5)
+    assert dataset.n_rollouts(padded) == 12 and not np.asarray(padded.stance)[7:].any()
+    # settings that raise flags on these rollouts
+    start = core.make_params(det, **SENSITIVE.get(name, {}))
+    p = tuner.calibrate(det, start, batch)
+    for a, b in zip(p, tuner.calibrate(det, start, padded), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6)
+    np.testing.assert_allclose(
+        tuner.signal_scales(det, p, padded), tuner.signal_scales(det, p, batch), rtol=1e-5
+    )
+    m, m_pad = tuner.hard_metrics(det, p, batch), tuner.hard_metrics(det, p, padded)
+    assert m["tp"] > 0 and m["fp"] > 0 and m == pytest.approx(m_pad, rel=1e-6, nan_ok=True)
+    scale = tuner.signal_scales(det, p, batch)
+    assert tuner.soft_hard_agreement(det, p, padded, 0.05, scale) == pytest.approx(
+        tuner.soft_hard_agreement(det, p, batch, 0.05, scale), rel=1e-5
+    )
+
+
+@pytest.mark.parametrize("windows", [False, True])
+def test_tuning_with_padding_equals_tuning_without(synth, monkeypatch, windows):
+    _, _, train, val = synth
+    cfg = tuner.TunerConfig(steps=6, eval_every=3, batch_rollouts=None if not windows else 4,
+                            window_s=0.4 if windows else None, burn_in_s=0.05)  # fmt: skip
+    runs = []
+    for extra in (0, 3):
+        monkeypatch.setattr(tuner, "bucket_size", lambda n, extra=extra: n + extra)
+        runs.append(tuner.tune(DET, train, val, BAD_START, cfg))
+    plain, padded = runs
+    for key in ("loss", "val_f1", "train_f1"):
+        np.testing.assert_allclose(padded.history[key], plain.history[key], rtol=1e-5)
+    for a, b in zip(padded.params, plain.params, strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5)
+    assert padded.val_metrics == pytest.approx(plain.val_metrics, rel=1e-5, nan_ok=True)
+
+
 def test_calibration_is_pooled_numpy_percentile(synth):
     _, _, train, _ = synth
     p = core.make_params(DET, margin_m=0.3, eps_v_percentile=95.0, eps_p=0.01)

@@ -201,6 +201,42 @@ def make_update_step(
     return call
 
 
+def bucket_size(n: int) -> int:
+    """The rollout count the tuner's programs are compiled for: ``n`` rounded up.
+
+    To a multiple of 2^(b − 4), b the bit length of n − 1: at most 1/8 more
+    rollouts, and n itself up to 16. Datasets whose valid counts differ a
+    little (another seed, a GPU rerun that loses a few more rollouts) then
+    share shapes, so the compilation cache serves them (3044 and 3048 → 3072).
+    """
+    n = int(n)
+    if n <= 16:
+        return n
+    step = 1 << ((n - 1).bit_length() - 4)
+    return -(-n // step) * step
+
+
+def pad_rollouts(batch: Batch, size: int) -> Batch:
+    """``batch`` (on the device) with ``size`` − N inert rollouts appended.
+
+    Each is a copy of rollout 0 with its contact input, true stance and
+    labels all False, so no loss, calibration or metric counts it (tested for
+    every registered detector); ``tune`` draws its minibatches from the real
+    rollouts only.
+    """
+    n = int(batch.label.shape[0])
+    if size <= n:
+        return batch
+
+    def pad(x, inert):
+        shape = (size - n,) + x.shape[1:]
+        extra = jnp.zeros(shape, x.dtype) if inert else jnp.broadcast_to(x[:1], shape)
+        return jnp.concatenate([x, extra])
+
+    log = {k: pad(v, k == "contact") for k, v in batch.log.items()}
+    return Batch(batch.t, log, pad(batch.stance, True), pad(batch.label, True))
+
+
 def take_jax(batch: Batch, index) -> Batch:
     """``dataset.take`` inside jit (an index array of rollouts)."""
     return Batch(batch.t, {k: v[index] for k, v in batch.log.items()},
@@ -342,10 +378,13 @@ def tune(
     """
     start = time.perf_counter()
     mesh = multi(sharding.rollout_mesh(devices))
-    train, val = _to_jax(train), _to_jax(val)
+    n_train = int(train.label.shape[0])  # real rollouts: minibatches come from these
+    # compiled for bucketed counts (inert padding), so that nearby counts share programs
+    train = pad_rollouts(_to_jax(train), bucket_size(n_train))
+    val = pad_rollouts(_to_jax(val), bucket_size(int(val.label.shape[0])))
     if mesh is not None:
         train, val = sharding.replicate((train, val), mesh)
-    n_train = int(train.label.shape[0])
+    n_rows = int(train.label.shape[0])
     size = n_train if config.batch_rollouts is None else min(config.batch_rollouts, n_train)
     temps = temperature_schedule(config)
     init = core.astype(init, jnp.result_type(float))
@@ -398,8 +437,8 @@ def tune(
             if size < n_train:
                 key, sub = jax.random.split(key)
                 index = jnp.sort(jax.random.choice(sub, n_train, (size,), replace=False))
-            else:
-                index = jnp.arange(n_train)
+            else:  # the whole set; its inert padding adds nothing to the loss
+                index = jnp.arange(n_rows)
             u, opt_state, value, _ = update(u, opt_state, init, train, index, temperature, scale)
         steps_run = k + 1
         history["step"].append(steps_run)
