@@ -37,7 +37,9 @@ from jaxslip.detect import core, signals
 
 # lax.scan unroll factor of the filter's and the rule's scans, per JAX backend (speed
 # only: the same arithmetic, fused across more steps). Each scan step is a handful of
-# small kernels; on a GPU their launches, not the arithmetic, set a step's cost.
+# small kernels; on a GPU their launches, not the arithmetic, set a step's cost. H100,
+# 2026-12-15 (benchmarks/bench_tune.py, 1024 x 10 s): unroll 8 halves a tuner step
+# (0.205 -> 0.094 s) but compiles 21 s longer, more than 120 steps save, so 1 there too.
 SCAN_UNROLL = {"cpu": 1}
 
 
