@@ -136,6 +136,17 @@ def test_calibration_is_pooled_numpy_percentile(synth):
     np.testing.assert_allclose(tuner.calibrate_float64(DET, p, train).eps_v, ref, rtol=1e-4)
 
 
+def test_float64_calibration_of_a_detector_without_calibrated_fields_is_a_cast(synth):
+    from jaxslip.detect import estimator
+
+    _, _, train, _ = synth
+    p = core.make_params(estimator.DETECTOR, threshold_mps=0.07)
+    out = tuner.calibrate_float64(estimator.DETECTOR, p, train)
+    for a, b in zip(out, p, strict=True):
+        assert np.asarray(a).dtype == np.float64
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b, np.float64))
+
+
 def test_soft_flags_tend_to_hard_detector(synth):
     _, _, train, _ = synth
     p = tuner.calibrate(DET, core.make_params(DET, eps_v_percentile=93.0, eps_p=0.004), train)

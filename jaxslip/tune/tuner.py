@@ -486,10 +486,13 @@ def calibrate_float64(det: core.Detector, params, train: Batch):
     The signals are recomputed in float64, as the runtime computes them, so that
     exported thresholds (e.g. the thesis's absolute ε_v, numpy's linear
     percentile) sit where the runtime's signals put them. Returns float64 numpy
-    values.
+    values. A detector without calibrated fields (the estimator, Focchi's rules)
+    skips the float64 copy of the rollouts and their signals.
     """
     with jax.enable_x64(True):
         p64 = core.astype(jax.device_get(params), jnp.float64)
+        if not any(f.calibrated for f in det.fields):
+            return jax.device_get(p64)
         out = jax.jit(loss_mod.calibrated, static_argnums=0)(det, to_float64(train), p64)
         return jax.device_get(out)
 
