@@ -456,9 +456,13 @@ def simulate_batch(
 ) -> dict[str, np.ndarray]:
     """Simulates a batch of rollouts for ``n_steps`` steps; returns host arrays.
 
-    Time runs in chunks of ``chunk_steps`` (one compiled function, reused);
-    chunk k + 1 is dispatched before chunk k's records are copied to the
-    host, so the copy overlaps the simulation.
+    Time runs in chunks of ``chunk_steps`` (one compiled function, reused).
+    Each chunk's copy to the host is started as soon as the chunk is
+    dispatched, ahead of chunk k + 1, and chunk k's records are written into
+    the output arrays while chunk k + 1 simulates. On the H100 (2026-12-15)
+    a 1000-step chunk of 4096 rollouts took 4 s against 2.7 s of simulation,
+    as if copy and assembly did not overlap it; this change is not yet
+    measured there.
 
     The rollout axis is split over a 1-D mesh of ``devices``
     (``jaxslip.sharding``): the batch is padded to a multiple of the device
@@ -513,6 +517,10 @@ def simulate_batch(
     for first in range(0, n_steps, chunk_steps):
         state, rec, ok = run_chunk_batch(mx, params, state, chunk_steps, v_slip, fields)
         state = sharding.shard_rollouts(state, mesh)
+        # start this chunk's copy to the host now, queued before the next chunk's
+        # kernels, so that collecting it later does not wait for that chunk
+        for leaf in jax.tree.leaves((rec, ok)):
+            leaf.copy_to_host_async()
         if pending is not None:
             collect(pending)  # the chunk just dispatched runs meanwhile
         pending = (rec, ok, first)
