@@ -21,6 +21,11 @@ Measures, in one process, on the first device:
   for each setting in ``--profile-solvers``; kernel time (GPU) or XLA thunk
   time (CPU) summed by the ``jax.named_scope`` of each op (``simulate.step``:
   planner, controller, friction, physics; after the scan: record).
+  On a GPU, XLA runs most kernels inside command buffers (CUDA graphs), which
+  the trace does not split by op (2026-12-15, H100: 67 % of the kernel time);
+  ``--no-command-buffers`` turns them off for the whole process
+  (``XLA_FLAGS=--xla_gpu_enable_command_buffer=``), so run it as a profile-only
+  call: it changes the timings too.
 
 Every program is compiled up front, several at once in threads (XLA compiles
 release the GIL), and only then timed, one at a time. Writes JSON to
@@ -45,11 +50,17 @@ import gzip
 import json
 import os
 import re
+import sys
 import tempfile
 import threading
 import time
 
-import jax
+if "--no-command-buffers" in sys.argv:  # must reach XLA before its GPU client starts
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + " --xla_gpu_enable_command_buffer="
+    ).strip()
+
+import jax  # noqa: E402
 import jax.numpy as jnp
 import numpy as np
 
@@ -464,6 +475,10 @@ def main():
     )
     parser.add_argument("--profile", action="store_true")
     parser.add_argument("--profile-solvers", nargs="*", default=None)
+    parser.add_argument(
+        "--no-command-buffers", action="store_true",
+        help="XLA GPU command buffers off (op-level profile; changes timings)",
+    )  # fmt: skip
     parser.add_argument("--hlo-out", default=None, help="folder for gzipped optimised HLO")
     parser.add_argument("--workers", type=int, default=8, help="concurrent compiles")
     parser.add_argument("--out", default=None)
@@ -489,6 +504,7 @@ def main():
         "device": data.device_info(),
         "default_solver": solver_name(None),
         "curve_fields": list(curve_fields),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }
 
     def save():
