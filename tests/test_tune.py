@@ -108,6 +108,32 @@ def test_padding_rollouts_are_inert(synth, name):
     )
 
 
+@pytest.mark.parametrize("name", ["thesis", "estimator"])
+def test_evaluation_with_padding_equals_evaluation_without(synth, monkeypatch, name):
+    """``detector_flags`` (every calibration) and ``flag_metrics`` drop their padding."""
+    from jaxslip.detect import registry
+
+    d, *_ = synth
+    det = registry.get(name)
+    batch = dataset.load(d, det.inputs, "true").batch
+    p = core.make_params(det, **SENSITIVE[name])
+    out = {}
+    for extra in (0, 5):
+        monkeypatch.setattr(evaluate, "bucket_size", lambda n, extra=extra: n + extra)
+        for calibration in evaluate.CALIBRATIONS:
+            flags = evaluate.detector_flags(det, p, batch, calibration, calib=batch)
+            assert flags.shape == batch.label.shape
+            out[extra, calibration] = flags, evaluate.flag_metrics(flags, batch)
+    for calibration in evaluate.CALIBRATIONS:
+        (f0, m0), (f5, m5) = out[0, calibration], out[5, calibration]
+        np.testing.assert_array_equal(f5, f0)
+        assert m0["tp"] > 0 and m5.keys() == m0.keys()
+        for a, b in [(m5, m0), *((m5["per_leg"][k], v) for k, v in m0["per_leg"].items())]:
+            for key, v in b.items():
+                if key != "per_leg":
+                    assert a[key] == (v if v is None else pytest.approx(v, rel=1e-6)), key
+
+
 @pytest.mark.parametrize("windows", [False, True])
 def test_tuning_with_padding_equals_tuning_without(synth, monkeypatch, windows):
     _, _, train, val = synth

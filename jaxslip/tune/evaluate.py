@@ -22,7 +22,7 @@ from jaxslip.errors import InputError
 from jaxslip.model.hyq import LEGS
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.dataset import Batch
-from jaxslip.tune.tuner import to_float64
+from jaxslip.tune.tuner import bucket_size, pad_rollouts, to_float64
 
 TRUTH_KEYS = ("base_vel_w", "base_quat_w")  # what the base-velocity error is measured against
 METRIC_KEYS = (
@@ -69,15 +69,23 @@ def detector_flags(
 
     Returns:
       (N, T, 4) bool.
+
+    The program is compiled for N rounded up (``tuner.bucket_size``, inert
+    padding rollouts whose flags are dropped), as the tuner's are.
     """
     if calibration not in CALIBRATIONS:
         raise InputError("evaluation", "calibration", f"must be one of {CALIBRATIONS}")
     core.check_inputs(det, {"t": None, **batch.log}, "evaluation rollouts")
+
+    def padded64(b: Batch) -> Batch:
+        return pad_rollouts(to_float64(b), bucket_size(b.label.shape[0]))
+
     with jax.enable_x64(True):
-        b64 = to_float64(batch)
-        c64 = None if calib is None else to_float64(calib)
+        b64 = padded64(batch)
+        c64 = None if calib is None else padded64(calib)
         p64 = core.astype(params, jnp.float64)
-        return np.asarray(_flags(det, p64, b64, c64, calibration))
+        flags = np.asarray(_flags(det, p64, b64, c64, calibration))
+        return flags[: batch.label.shape[0]]
 
 
 def _clean(x) -> float | None:
@@ -117,12 +125,20 @@ def sample_interval(t: np.ndarray, source: str = "rollouts") -> float:
     return float(dt[0])
 
 
+_detection_metrics = jax.jit(metrics.detection_metrics, static_argnums=(3,))
+
+
 def flag_metrics(flags: np.ndarray, batch: Batch) -> dict:
     """SPEC §9 metrics of (N, T, 4) flags on a batch: pooled at top level, ``per_leg`` by name."""
     dt = sample_interval(batch.t)
-    per_leg, pooled = jax.jit(metrics.detection_metrics, static_argnums=(3,))(
-        jnp.asarray(flags), jnp.asarray(batch.label), jnp.asarray(batch.stance), dt
-    )
+    n = flags.shape[0]
+    size = bucket_size(n)  # compiled for the rounded-up count; the padding is all False
+
+    def pad(x):
+        x = np.asarray(x, bool)
+        return np.concatenate([x, np.zeros((size - n,) + x.shape[1:], bool)])
+
+    per_leg, pooled = _detection_metrics(pad(flags), pad(batch.label), pad(batch.stance), dt)
     out = metrics_dict(pooled)
     out["per_leg"] = {leg: metrics_dict(per_leg, i) for i, leg in enumerate(LEGS)}
     return out
