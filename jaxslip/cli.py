@@ -461,7 +461,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
-    timing = {"simulate": sim_s, **summary["timing_s"]} if sim_s else summary["timing_s"]
+    timing = summary["timing_s"] if sim_s is None else {"simulate": sim_s, **summary["timing_s"]}
     print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items()))
     print(f"tuned {m['detector']}: {_format_params(m['params'])}")
     if "comparison" in summary:

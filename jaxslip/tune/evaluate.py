@@ -58,6 +58,9 @@ def detector_flags(
 ) -> np.ndarray:
     """Hard flags of a detector on every rollout, in float64, as ``runtime.detect_log``.
 
+    The program is compiled for N rounded up (``tuner.bucket_size``, inert
+    padding rollouts whose flags are dropped), as the tuner's are.
+
     Args:
       det: the detector.
       params: its parameters.
@@ -69,9 +72,6 @@ def detector_flags(
 
     Returns:
       (N, T, 4) bool.
-
-    The program is compiled for N rounded up (``tuner.bucket_size``, inert
-    padding rollouts whose flags are dropped), as the tuner's are.
     """
     if calibration not in CALIBRATIONS:
         raise InputError("evaluation", "calibration", f"must be one of {CALIBRATIONS}")
