@@ -87,7 +87,7 @@ def main() -> None:
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    from jaxslip import data, generate
+    from jaxslip import data, files, generate
     from jaxslip.detect import core, estimator, focchi, registry, runtime, thesis
     from jaxslip.tune import dataset, evaluate, pipeline, sweep, tuner
 
@@ -210,7 +210,7 @@ def main() -> None:
     res["date"] = time.strftime("%Y-%m-%d")
     res["command"] = " ".join(sys.argv)
     res["timings_s"] = timings
-    data.write_json(out / "comparison.json", pipeline._sanitize(res))
+    files.write_json(out / "comparison.json", pipeline._sanitize(res))
     del registry
     print(json.dumps(timings), flush=True)
 

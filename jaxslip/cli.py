@@ -375,14 +375,14 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from jaxslip import data, logs
+    from jaxslip import files, logs
     from jaxslip.detect import plot, runtime
 
-    data.writable_file(args.out, "--out")
-    data.not_an_input(args.out, "--out", (args.log, args.config))
+    files.writable_file(args.out, "--out")
+    files.not_an_input(args.out, "--out", (args.log, args.config))
     if args.plot:
-        data.writable_file(args.plot, "--plot")
-        data.not_an_input(args.plot, "--plot", (args.log, args.config, args.out))
+        files.writable_file(args.plot, "--plot")
+        files.not_an_input(args.plot, "--plot", (args.log, args.config, args.out))
     config = runtime.load_config(args.config)
     topics = logs.RosTopics(args.joint_states_topic, args.joint_states_des_topic, args.imu_topic)
     log = logs.read_log(args.log, topics=topics, contact_f_min=config.contact_f_min)
@@ -394,9 +394,9 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         panels = plot.panels_of(config.det, config.params, result)
         plot.detection_figure(log["t"], result, panels).savefig(buf, format="png", dpi=110)
         png = buf.getvalue()
-    data.atomic_write_bytes(args.out, lambda f: np.savez(f, **result))
+    files.atomic_write_bytes(args.out, lambda f: np.savez(f, **result))
     if png is not None:
-        data.atomic_write_bytes(args.plot, lambda f: f.write(png))
+        files.atomic_write_bytes(args.plot, lambda f: f.write(png))
     n_t = result["slip"].shape[0]
     flagged = ", ".join(
         f"{leg} {int(n)}" for leg, n in zip(logs.LEGS, result["slip"].sum(0), strict=True)
@@ -431,7 +431,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     """``jaxslip tune``: tunes on a dataset, writes the config (and the report)."""
     from tqdm import tqdm
 
-    from jaxslip import data
+    from jaxslip import files
     from jaxslip.tune import pipeline
 
     config = tuner_config(args)
@@ -439,7 +439,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from jaxslip.detect import registry
 
     registry.get(args.detector, "--detector")  # before any simulation
-    out = data.writable_file(args.out, "--out")
+    out = files.writable_file(args.out, "--out")
     t0 = time.perf_counter()
     source = args.data if args.simulate is None else _simulate_in_process(args)
     sim_s = None if args.simulate is None else time.perf_counter() - t0
@@ -502,10 +502,10 @@ def _simulate_in_process(args: argparse.Namespace):
     """``jaxslip tune --simulate``: the rollouts in memory (``--save-data``: also on disk)."""
     from tqdm import tqdm
 
-    from jaxslip import data, generate
+    from jaxslip import files, generate
     from jaxslip.model import scenarios
 
-    data.writable_file(args.out, "--out")
+    files.writable_file(args.out, "--out")
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
     total = args.rollouts * int(round(seconds * 1000))
     with tqdm(total=total, unit="step", unit_scale=True, desc=f"simulate {args.simulate}") as bar:
@@ -521,14 +521,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     """``jaxslip evaluate``: metrics of a config on a dataset, as JSON."""
     import pathlib
 
-    from jaxslip import data
+    from jaxslip import files
     from jaxslip.tune import pipeline
 
-    data.writable_file(args.json, "--json")
+    files.writable_file(args.json, "--json")
     out = pipeline.evaluate_dataset(
         args.config, args.data, args.eps_v_mode, args.contact, args.gait
     )
-    data.write_json(pathlib.Path(args.json), out)
+    files.write_json(pathlib.Path(args.json), out)
     print(
         f"{args.data}: {out['n_rollouts']} valid rollouts ({out['n_invalid']} invalid skipped): "
         f"F1 {out['f1'] or 0:.3f}, event recall {out['event_recall'] or 0:.3f}; wrote {args.json}"

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from jaxslip import data
+from jaxslip import data, files
 from jaxslip.errors import InputError
 
 DEFAULTS = {
@@ -214,7 +214,7 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
         return results
 
     held_out = timed("evaluate on held-out rollouts", evaluate)
-    data.write_json(out / "evaluation.json", held_out)
+    files.write_json(out / "evaluation.json", held_out)
 
     stage("report")
     test = data.load_rollouts(out / "data_test")
@@ -224,9 +224,9 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
         busiest = valid_idx[np.argmax(test["slip_label"][valid_idx].sum((1, 2)))]
         pngs["detection_heldout.png"] = _detection_png(test, tuned, int(busiest))
     for name, png in pngs.items():
-        data.atomic_write_bytes(out / name, lambda f, png=png: f.write(png))
+        files.atomic_write_bytes(out / name, lambda f, png=png: f.write(png))
     report = _report_markdown(s, summary, held_out, times, test, list(pngs), out, det)
-    data.atomic_write_bytes(out / "report.md", lambda f: f.write(report.encode()))
+    files.atomic_write_bytes(out / "report.md", lambda f: f.write(report.encode()))
     return {"held_out": held_out, "times_s": times, "out": str(out)}
 
 

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from _tune_data import write_dataset  # noqa: E402
 
-from jaxslip import cli, data, generate, sharding  # noqa: E402
+from jaxslip import cli, files, generate, sharding  # noqa: E402
 from jaxslip.detect import core, runtime, thesis  # noqa: E402
 from jaxslip.model import scenarios, simulate  # noqa: E402
 from jaxslip.tune import dataset, loss, sweep, tuner  # noqa: E402
@@ -151,7 +151,7 @@ def main(out: pathlib.Path) -> None:
     info |= cli_runs(out, data_dir)
     done("cli")
     np.savez(out / "results.npz", **res)
-    data.write_json(out / "info.json", info)
+    files.write_json(out / "info.json", info)
 
 
 if __name__ == "__main__":

@@ -8,13 +8,13 @@ import re
 import numpy as np
 import pytest
 
-from jaxslip import data
+from jaxslip import data, files
 from jaxslip.errors import InputError
 
 
 def test_write_json_numpy_values_and_none(tmp_path):
     path = tmp_path / "a.json"
-    data.write_json(path, {"x": np.float32(1.5), "n": np.int64(3), "v": np.arange(3), "u": None})
+    files.write_json(path, {"x": np.float32(1.5), "n": np.int64(3), "v": np.arange(3), "u": None})
     assert json.loads(path.read_text()) == {"x": 1.5, "n": 3, "v": [0, 1, 2], "u": None}
     assert os.listdir(tmp_path) == ["a.json"]
 
@@ -31,16 +31,16 @@ def test_write_json_numpy_values_and_none(tmp_path):
 def test_write_json_refuses_nan_and_inf(tmp_path, obj, where):
     path = tmp_path / "b.json"
     with pytest.raises(ValueError, match=re.escape(f"b.json: {where} is ")):
-        data.write_json(path, obj)
+        files.write_json(path, obj)
     assert os.listdir(tmp_path) == []  # nothing written, no temp file left
 
 
 def test_writable_file(tmp_path):
-    assert data.writable_file(str(tmp_path / "o.npz"), "--out") == str(tmp_path / "o.npz")
+    assert files.writable_file(str(tmp_path / "o.npz"), "--out") == str(tmp_path / "o.npz")
     with pytest.raises(InputError, match="--out.*does not exist"):
-        data.writable_file(tmp_path / "missing" / "o.npz", "--out")
+        files.writable_file(tmp_path / "missing" / "o.npz", "--out")
     with pytest.raises(InputError, match="--json.*is a folder"):
-        data.writable_file(tmp_path, "--json")
+        files.writable_file(tmp_path, "--json")
 
 
 def test_atomic_write_bytes_leaves_nothing_on_error(tmp_path):
@@ -49,24 +49,24 @@ def test_atomic_write_bytes_leaves_nothing_on_error(tmp_path):
         raise RuntimeError("boom")
 
     with pytest.raises(RuntimeError):
-        data.atomic_write_bytes(str(tmp_path / "c.bin"), fail)
+        files.atomic_write_bytes(str(tmp_path / "c.bin"), fail)
     assert os.listdir(tmp_path) == []
 
 
 @pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
 def test_atomic_write_bytes_gives_the_usual_file_mode(tmp_path, monkeypatch, umask):
     """Not mkstemp's 0600: the mode open() would give, 0666 less the umask (0644 by default)."""
-    monkeypatch.setattr(data, "_UMASK", umask)
-    data.atomic_write_bytes(tmp_path / "m.bin", lambda f: f.write(b"x"))
+    monkeypatch.setattr(files, "_UMASK", umask)
+    files.atomic_write_bytes(tmp_path / "m.bin", lambda f: f.write(b"x"))
     assert (tmp_path / "m.bin").stat().st_mode & 0o777 == 0o666 & ~umask
-    data.write_json(tmp_path / "m.json", {"a": 1})
+    files.write_json(tmp_path / "m.json", {"a": 1})
     assert (tmp_path / "m.json").stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 def test_umask_is_the_process_umask():
     old = os.umask(0o022)
     os.umask(old)
-    assert data._read_umask() == old
+    assert files._read_umask() == old
 
 
 def _chunk(first, n, t=5, with_gait=True):

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import data
+from jaxslip import files
 from jaxslip.detect import core, registry, thesis
 from jaxslip.errors import InputError
 from jaxslip.model.hyq import NUM_LEGS
@@ -169,7 +169,7 @@ def save_config(config: Config, path: str | os.PathLike) -> None:
     obj = config.to_json()
     validate_config(obj, os.fspath(path))
     text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
-    data.atomic_write_bytes(path, lambda f: f.write(text.encode("utf-8")))
+    files.atomic_write_bytes(path, lambda f: f.write(text.encode("utf-8")))
 
 
 # detect_log runs the log in chunks of at most CHUNK samples (a power of two:

@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from jaxslip import data, sharding
+from jaxslip import data, files, sharding
 from jaxslip.detect import core, registry, runtime
 from jaxslip.errors import InputError
 from jaxslip.tune import dataset, evaluate, report, sweep, tuner
@@ -117,7 +117,7 @@ def tune_dataset(
     stage = on_stage or (lambda _s: None)
     mesh = sharding.rollout_mesh(devices)
     config = config or tuner.TunerConfig()
-    data.writable_file(out_path, "out_path")
+    files.writable_file(out_path, "out_path")
     t_start = time.perf_counter()
     stage("loading data")
     inputs = list(det.inputs)
@@ -326,5 +326,5 @@ def sweep_dataset(
     swept = {k: sorted(set(g.points[:, i].tolist())) for i, k in enumerate(g.names)}
     pngs = report.sweep_heatmaps(sweep.read_results(path), swept)
     for png_name, png in pngs.items():
-        data.atomic_write_bytes(pathlib.Path(out_dir) / png_name, lambda f, png=png: f.write(png))
+        files.atomic_write_bytes(pathlib.Path(out_dir) / png_name, lambda f, png=png: f.write(png))
     return path

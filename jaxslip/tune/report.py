@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from jaxslip import data
+from jaxslip import files
 from jaxslip.detect import core, estimator, registry, runtime, thesis
 from jaxslip.tune import evaluate, sweep, tuner
 from jaxslip.tune.dataset import Batch
@@ -232,11 +232,11 @@ def write_report(out_dir: str | os.PathLike, summary: dict, pngs: dict[str, byte
     """Writes ``report.json``, ``report.md`` and the figures into ``out_dir``, each atomically."""
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    data.write_json(out / "report.json", summary)
+    files.write_json(out / "report.json", summary)
     text = markdown(summary).encode()
-    data.atomic_write_bytes(out / "report.md", lambda f: f.write(text))
+    files.atomic_write_bytes(out / "report.md", lambda f: f.write(text))
     for name, png in pngs.items():
-        data.atomic_write_bytes(out / name, lambda f, png=png: f.write(png))
+        files.atomic_write_bytes(out / name, lambda f, png=png: f.write(png))
 
 
 def sweep_heatmaps(results: dict, values: dict) -> dict[str, bytes]:

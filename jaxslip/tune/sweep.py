@@ -44,7 +44,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import data, sharding
+from jaxslip import files, sharding
 from jaxslip.detect import core, metrics
 from jaxslip.errors import InputError
 from jaxslip.tune import evaluate
@@ -390,7 +390,7 @@ def run_sweep(
                 str(spec_path), None, "holds a different sweep; choose another --out or delete it"
             )
     else:
-        data.write_json(spec_path, ident)
+        files.write_json(spec_path, ident)
     masks = np.stack([m for _, _, m in bins])
     evaluate, masks = place_rollouts(evaluate, masks, mesh)
     points = grid.points
@@ -407,16 +407,16 @@ def run_sweep(
             m = grid_metrics(grid, block, evaluate, calib, eps_v_mode, masks, mesh)
             m = metrics.Metrics(*(np.asarray(x)[:size] for x in m))
             rows = _rows(block[:size], first, m, bins)
-            data.atomic_write_bytes(path, lambda f, rows=rows: f.write(_csv_bytes(rows)))
+            files.atomic_write_bytes(path, lambda f, rows=rows: f.write(_csv_bytes(rows)))
             if record is not None:
                 record["blocks_computed"].append(b)
-                data.write_json(out / "provenance.json", {"runs": runs})
+                files.write_json(out / "provenance.json", {"runs": runs})
         if on_block is not None:
             on_block(b + 1, n_blocks)
     parts = [block_path(out, b).read_bytes() for b in range(n_blocks)]
     result = out / "results.csv"
     head = _csv_bytes([], columns(grid.names))
-    data.atomic_write_bytes(result, lambda f: f.write(head + b"".join(parts)))
+    files.atomic_write_bytes(result, lambda f: f.write(head + b"".join(parts)))
     return result
 
 
@@ -433,7 +433,7 @@ def _start_run(out: pathlib.Path, provenance: dict | None) -> tuple[list, dict |
             runs = []  # informative only: a damaged record is replaced
     record = json.loads(json.dumps(provenance, default=float)) | {"blocks_computed": []}
     runs.append(record)
-    data.write_json(path, {"runs": runs})
+    files.write_json(path, {"runs": runs})
     return runs, record
 
 

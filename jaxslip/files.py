@@ -1,0 +1,150 @@
+"""Files written safely: atomic writes, JSON without NaN, output-path checks.
+
+Every output of jaxslip (dataset chunks and manifests, configs, reports, flags)
+is written through ``atomic_write_bytes``: a temporary file beside the target,
+then ``os.replace``, so a reader never sees half a file and an interrupted
+run leaves only whole files. Imports only numpy (the runtime uses it on a
+robot's computer). Named ``files`` rather than ``io`` so that it never
+shadows the standard library's ``io``.
+"""
+
+import json
+import os
+import pathlib
+import re
+import tempfile
+
+import numpy as np
+
+from jaxslip.errors import InputError
+
+
+def _read_umask() -> int:
+    """The process's umask, without changing it where the OS tells it (Linux)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                m = re.match(r"Umask:\s*([0-7]+)", line)
+                if m:
+                    return int(m.group(1), 8)
+    except OSError:
+        pass
+    old = os.umask(0o022)  # elsewhere: read it by setting it, once, at import
+    os.umask(old)
+    return old
+
+
+_UMASK = _read_umask()
+
+
+def atomic_write_bytes(path: str | os.PathLike, write) -> None:
+    """Calls ``write(file)`` on a temporary file beside ``path``, then renames it.
+
+    The file gets the mode a plain ``open(path, "w")`` would give it (0666
+    less the umask, 0644 by default), not ``mkstemp``'s private 0600.
+    """
+    path = pathlib.Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def writable_file(path: str | os.PathLike, option: str) -> str:
+    """Checks that an output file can be created at ``path``; returns it.
+
+    Args:
+      path: the output file.
+      option: the command-line option that named it (for the message).
+
+    Raises:
+      InputError: its folder does not exist, or ``path`` is a folder.
+    """
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(option, None, f"folder {folder} does not exist")
+    if os.path.isdir(path):
+        raise InputError(option, None, f"{path} is a folder")
+    return path
+
+
+def not_an_input(path: str | os.PathLike, option: str, inputs) -> str:
+    """Refuses an output path that names one of the inputs (never overwrite an input).
+
+    Args:
+      path: the output file.
+      option: the command-line option that named it (for the message).
+      inputs: the input files or folders (paths; missing ones are ignored).
+
+    Raises:
+      InputError: ``path`` is (or resolves to) one of ``inputs``.
+    """
+    out = os.path.realpath(os.fspath(path))
+    for src in inputs:
+        if src is not None and os.path.realpath(os.fspath(src)) == out:
+            raise InputError(option, None, f"{path} is an input of this command; "
+                             "choose another output file")  # fmt: skip
+    return os.fspath(path)
+
+
+def write_json(path: pathlib.Path, obj: dict) -> None:
+    """Writes ``obj`` as indented, standard JSON, atomically.
+
+    Numpy scalars and arrays become numbers and lists. NaN and infinities
+    are refused (standard JSON has none; Python's ``json`` would write
+    ``NaN``, which other readers reject): callers write None where a value
+    is undefined.
+
+    Raises:
+      ValueError: ``obj`` holds a NaN or an infinity; the message names where.
+    """
+    try:
+        text = json.dumps(obj, indent=2, sort_keys=False, default=_json_default, allow_nan=False)
+    except ValueError:
+        where = _non_finite(obj, "")
+        if where is None:
+            raise
+        raise ValueError(
+            f"{path}: {where[0] or 'the value'} is {where[1]}, which JSON cannot hold; "
+            "write None for an undefined value"
+        ) from None
+    atomic_write_bytes(path, lambda f: f.write((text + "\n").encode()))
+
+
+def _non_finite(obj, where: str) -> tuple[str, float] | None:
+    """(location, value) of the first NaN or infinity in a JSON-like object, or None."""
+    if isinstance(obj, dict):
+        items = ((f"{where}.{k}" if where else str(k), v) for k, v in obj.items())
+    elif isinstance(obj, list | tuple):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(obj))
+    elif isinstance(obj, np.ndarray):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(obj.tolist()))
+    elif isinstance(obj, float | np.floating) and not np.isfinite(obj):
+        return where, float(obj)
+    else:
+        return None
+    for key, value in items:
+        found = _non_finite(value, key)
+        if found is not None:
+            return found
+    return None
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+__all__ = ["atomic_write_bytes", "not_an_input", "writable_file", "write_json"]
