@@ -97,7 +97,7 @@ def test_manifest_lists_keys_and_gait_round_trips(tmp_path):
     assert out["gait"].tolist() == ["crawl", "trot", "crawl", "crawl", "trot"]
     assert out["q"].shape == (5, 5, 12)
     for f in tmp_path.iterdir():
-        assert f.stat().st_mode & 0o777 == 0o666 & ~data._UMASK, f
+        assert f.stat().st_mode & 0o777 == 0o666 & ~files._UMASK, f
 
 
 def test_a_dataset_never_mixes_layouts(tmp_path):
