@@ -18,7 +18,7 @@ EXIT_USER_ERROR = 2
 
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="jaxslip", description="Slip detection for quadruped robots (HyQ, MuJoCo MJX, JAX)."
+        prog="jaxslip", description="Slip detection for quadruped robots (MuJoCo MJX, JAX)."
     )
     parser.add_argument("--version", action="version", version=f"jaxslip {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -29,12 +29,13 @@ def _build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "demo",
         help="the default job: simulate, tune, export, evaluate, report",
-        description="Simulates a small randomised HyQ dataset in MJX, tunes the slip-aware "
-        "state estimator (and the thesis detector, for comparison) against the slip labels, "
-        "exports OUT/tuned.json, evaluates it side by side with the thesis and Focchi "
+        description="Simulates a small randomised dataset of the robot in MJX, tunes the "
+        "slip-aware state estimator (and the thesis detector, for comparison) against the "
+        "slip labels, exports OUT/tuned.json, evaluates it side by side with the thesis and Focchi "
         "detectors on held-out rollouts and writes OUT/report.md with figures. Rerun to resume.",
     )
     _add_detector(p, default="estimator")
+    _add_robot(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.add_argument("--train-rollouts", type=_positive_int, default=16)
     p.add_argument("--test-rollouts", type=_positive_int, default=8)
@@ -46,12 +47,14 @@ def _build_parser() -> argparse.ArgumentParser:
     # simulate (issue 3): batched MJX rollouts -> dataset.
     p = sub.add_parser(
         "simulate",
-        help="simulate HyQ rollouts in MJX and write a dataset",
-        description="Simulates HyQ walking (crawl/trot) over ground with ice patches in "
+        help="simulate rollouts of a robot in MJX and write a dataset",
+        description="Simulates a robot (--robot; default HyQ) walking (crawl/trot) over ground "
+        "with ice patches in "
         "MuJoCo MJX and writes sensor logs and ground-truth slip labels to DIR "
         "(manifest.json + chunk_*.npz). Rerun with the same arguments to resume.",
     )
     p.add_argument("--scenario", required=True, choices=_scenario_names(), help="scenario")
+    _add_robot(p)
     p.add_argument("--rollouts", type=_positive_int, default=8, help="number of rollouts N")
     p.add_argument(
         "--seconds", type=_positive_float, default=None, help="rollout length (default: scenario)"
@@ -94,6 +97,14 @@ def _build_parser() -> argparse.ArgumentParser:
         "--joint-states-des-topic", default="/joint_states_des", help="ROS bags: desired"
     )
     p.add_argument("--imu-topic", default="/imu", help="ROS bags: sensor_msgs/Imu (optional)")
+    p.add_argument(
+        "--robot",
+        metavar="NAME|SPEC",
+        default=None,
+        help="the robot of a config that records none (older configs; default: hyq); a "
+        "config that records its robot uses that one",
+    )
+    _add_mismatch(p)
     p.set_defaults(func=_cmd_detect)
 
     # tune (issue 5): optax tuning of the soft detector against slip labels -> config.
@@ -124,6 +135,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "--sim-batch", type=_positive_int, default=4096, help="--simulate: rollouts at once"
     )
     p.add_argument("--save-data", metavar="DIR", help="--simulate: also write the dataset here")
+    _add_robot(p, "--simulate: the robot (--data: the dataset's)")
     _add_record(p)
     p.add_argument("--out", required=True, metavar="TUNED.json", help="config to write")
     p.add_argument("--report", metavar="DIR", help="also write report (figures, comparisons)")
@@ -156,7 +168,12 @@ def _build_parser() -> argparse.ArgumentParser:
         default="estimated",
         help="detector contact input (default: estimated from torques, SPEC §3)",
     )
-    p.add_argument("--contact-f-min", type=_positive_float, default=50.0, help="F_min [N]")
+    p.add_argument(
+        "--contact-f-min",
+        type=_positive_float,
+        default=None,
+        help="F_min [N] of the contact estimate (default: the robot's, from its weight; HyQ 50)",
+    )
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
     p.add_argument("--gait", choices=("crawl", "trot"), help="tune on this gait's rollouts only")
     _add_devices(p)
@@ -175,6 +192,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eps-v-mode", choices=("config", "percentile"), default="config")
     p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
     p.add_argument("--gait", choices=("crawl", "trot"), help="only this gait's rollouts")
+    _add_mismatch(p)
     p.set_defaults(func=_cmd_evaluate)
 
     # sweep (issue 5): hard detector over a parameter grid and scenario factors.
@@ -215,8 +233,43 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
     p.add_argument("--block", type=_positive_int, default=8, help="grid points per vmap block")
     _add_devices(p)
+    _add_mismatch(p)
     p.set_defaults(func=_cmd_sweep)
+
+    # robot (issue 19): bring your own robot.
+    p = sub.add_parser(
+        "robot",
+        help="check a robot spec (README \"Your robot\")",
+        description="Robot specs (SPEC §13). `jaxslip robot check SPEC` loads a spec file "
+        "(or a shipped robot's name), prints its mass, nominal height, leg lengths and "
+        "derived gains, compares its foot kinematics with MuJoCo's sites, stands it for 2 s "
+        "and walks it a few seconds in each gait on uniform ground, and says what fails.",
+    )
+    rsub = p.add_subparsers(dest="robot_command", metavar="ACTION")
+    rsub.required = True
+    c = rsub.add_parser("check", help="load, print, check kinematics, stand and walk a robot")
+    c.add_argument("spec", metavar="SPEC", help="robot spec file (TOML/JSON), or a shipped name")
+    c.add_argument("--seconds", type=_positive_float, default=4.0, help="walk length per gait")
+    c.add_argument("--no-walk", action="store_true", help="skip the stand and walks (no MJX)")
+    c.set_defaults(func=_cmd_robot_check)
     return parser
+
+
+def _add_robot(p: argparse.ArgumentParser, what: str = "the robot") -> None:
+    p.add_argument(
+        "--robot",
+        metavar="NAME|SPEC",
+        default="hyq",
+        help=f"{what}: a shipped robot (hyq, go1) or a robot spec file (default: hyq)",
+    )
+
+
+def _add_mismatch(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--allow-robot-mismatch",
+        action="store_true",
+        help="run a config tuned for one robot on data of another (refused otherwise)",
+    )
 
 
 def _add_detector(p: argparse.ArgumentParser, default: str | None = "thesis") -> None:
@@ -296,6 +349,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         "tune_steps": args.tune_steps,
         "seed": args.seed,
         "detector": args.detector,
+        "robot": args.robot,
     }
     bar = None
 
@@ -335,15 +389,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     """``jaxslip simulate``: runs the scenario's rollouts and writes the dataset."""
     from tqdm import tqdm
 
-    from jaxslip import generate
+    from jaxslip import generate, robots
     from jaxslip.model import scenarios
 
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.scenario]
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError("--out", None, f"{args.out} exists and is not a directory")
     _check_devices(args)
-    total = args.rollouts * int(round(seconds * 1000))
-    with tqdm(total=total, unit="step", unit_scale=True, desc=f"simulate {args.scenario}") as bar:
+    robot = robots.load(args.robot)
+    total = args.rollouts * int(round(seconds / robot.timestep_s))
+    desc = f"simulate {robot.name} {args.scenario}"
+    with tqdm(total=total, unit="step", unit_scale=True, desc=desc) as bar:
 
         def progress(done, _total):
             bar.update(done - bar.n)
@@ -360,6 +416,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             on_progress=progress,
             devices=args.devices,
             record=args.record,
+            robot=robot,
         )
     c = manifest["counts"]
     print(
@@ -375,7 +432,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from jaxslip import files, logs
+    from jaxslip import files, logs, schema
     from jaxslip.detect import plot, runtime
 
     files.writable_file(args.out, "--out")
@@ -384,8 +441,21 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         files.writable_file(args.plot, "--plot")
         files.not_an_input(args.plot, "--plot", (args.log, args.config, args.out))
     config = runtime.load_config(args.config)
+    robot = config.robot
+    if robot is None and args.robot is not None:
+        from jaxslip import robots
+
+        robot = robots.load(args.robot)
+    elif robot is not None and args.robot is not None:
+        raise InputError("--robot", None, f"the config records its robot ({robot.name}); "
+                         "--robot is for configs that record none")  # fmt: skip
     topics = logs.RosTopics(args.joint_states_topic, args.joint_states_des_topic, args.imu_topic)
-    log = logs.read_log(args.log, topics=topics, contact_f_min=config.contact_f_min)
+    notes = []
+    log = logs.read_log(args.log, topics=topics, robot=robot,
+                        contact_f_min=config.contact_f_min, notes=notes)  # fmt: skip
+    runtime.check_robot(config, log, args.log, args.allow_robot_mismatch)
+    for note in notes:
+        print(f"{args.log}: note: {note}")
     calibration = "log" if args.eps_v_mode == "percentile" else "config"
     result = runtime.detect_log(log, config, calibration, source=args.log)
     png = None
@@ -399,7 +469,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         files.atomic_write_bytes(args.plot, lambda f: f.write(png))
     n_t = result["slip"].shape[0]
     flagged = ", ".join(
-        f"{leg} {int(n)}" for leg, n in zip(logs.LEGS, result["slip"].sum(0), strict=True)
+        f"{leg} {int(n)}" for leg, n in zip(schema.LEGS, result["slip"].sum(0), strict=True)
     )
     print(
         f"{args.log}: {n_t} samples, detector {config.detector}; flagged samples per leg: "
@@ -502,18 +572,20 @@ def _simulate_in_process(args: argparse.Namespace):
     """``jaxslip tune --simulate``: the rollouts in memory (``--save-data``: also on disk)."""
     from tqdm import tqdm
 
-    from jaxslip import files, generate
+    from jaxslip import files, generate, robots
     from jaxslip.model import scenarios
 
     files.writable_file(args.out, "--out")
+    robot = robots.load(args.robot)
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
-    total = args.rollouts * int(round(seconds * 1000))
-    with tqdm(total=total, unit="step", unit_scale=True, desc=f"simulate {args.simulate}") as bar:
+    total = args.rollouts * int(round(seconds / robot.timestep_s))
+    desc = f"simulate {robot.name} {args.simulate}"
+    with tqdm(total=total, unit="step", unit_scale=True, desc=desc) as bar:
         return generate.simulate_scenario(
             args.simulate, args.rollouts, seconds, args.sim_seed,
             batch=min(args.sim_batch, args.rollouts),
             on_progress=lambda done, _total: bar.update(done - bar.n),
-            devices=args.devices, record=args.record, out_dir=args.save_data,
+            devices=args.devices, record=args.record, out_dir=args.save_data, robot=robot,
         )  # fmt: skip
 
 
@@ -526,8 +598,9 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
     files.writable_file(args.json, "--json")
     out = pipeline.evaluate_dataset(
-        args.config, args.data, args.eps_v_mode, args.contact, args.gait
-    )
+        args.config, args.data, args.eps_v_mode, args.contact, args.gait,
+        args.allow_robot_mismatch,
+    )  # fmt: skip
     files.write_json(pathlib.Path(args.json), out)
     print(
         f"{args.data}: {out['n_rollouts']} valid rollouts ({out['n_invalid']} invalid skipped): "
@@ -561,10 +634,18 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
         path = pipeline.sweep_dataset(
             args.data, args.out, grid, args.factors, args.eps_v_mode, args.config, args.contact,
-            args.block, on_block, args.devices, args.detector,
+            args.block, on_block, args.devices, args.detector, args.allow_robot_mismatch,
         )  # fmt: skip
     print(f"wrote {path}")
     return 0
+
+
+def _cmd_robot_check(args: argparse.Namespace) -> int:
+    """``jaxslip robot check``: loads a spec, prints it, checks it; exit 1 if a check fails."""
+    from jaxslip import robot_check
+
+    ok = robot_check.check(args.spec, seconds=args.seconds, walk=not args.no_walk, out=print)
+    return 0 if ok else 1
 
 
 def main(argv: list[str] | None = None) -> int:

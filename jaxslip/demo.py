@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from jaxslip import data, files
+from jaxslip import data, files, schema
 from jaxslip.errors import InputError
 
 DEFAULTS = {
@@ -40,6 +40,7 @@ DEFAULTS = {
     "grid": "default",  # grid search in the tuning report: "default" (the detector's) or None
     "detector": "estimator",  # the detector tuned and exported to tuned.json
     "compare_thesis": True,  # also tune the thesis detector for the held-out table
+    "robot": "hyq",  # a shipped robot's name or a robot spec file (jaxslip.robots)
 }
 
 SMALL_GRIDS = {  # grid searches small enough for a CPU demo
@@ -56,7 +57,7 @@ def _dataset_figure(d: dict) -> bytes:
 
     from matplotlib.figure import Figure
 
-    legs = ("LF", "RF", "LH", "RH")
+    legs = schema.LEGS
     fig = Figure(figsize=(11, 6), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1)
     valid = d["valid"]
@@ -108,8 +109,9 @@ def _detection_png(d: dict, config, index: int) -> bytes:
         "foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")}  # fmt: skip
     log["t"] = d["t"]
     _, est = contact_mod.estimate_contact(
-        d["q"][index], d["qd"][index], d["tau"][index], d["gravity_b"][index], config.contact_f_min
-    )
+        config.robot, d["q"][index], d["qd"][index], d["tau"][index], d["gravity_b"][index],
+        config.contact_f_min,
+    )  # fmt: skip
     log["contact"] = np.asarray(est)
     for key in config.det.inputs:
         log.setdefault(key, d[key][index])
@@ -166,7 +168,7 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
             f"simulate {name} ({n} x {s['seconds']:g} s)",
             lambda n=n, seed=seed, name=name: generate.generate_dataset(
                 out / f"data_{name}", "random", n, s["seconds"], seed, batch=batch,
-                chunk_steps=s["chunk_steps"], on_progress=on_progress,
+                chunk_steps=s["chunk_steps"], on_progress=on_progress, robot=s["robot"],
             ),
         )  # fmt: skip
 
@@ -234,13 +236,13 @@ def _references(tuned, out) -> list:
     """(name, config, --eps-v-mode) of the methods the held-out table compares with."""
     from jaxslip.detect import core, estimator, focchi, runtime, thesis
 
-    f_min = tuned.contact_f_min
+    f_min, robot = tuned.contact_f_min, tuned.robot
     prov = {"tool": "jaxslip demo"}
     untuned = core.make_params(estimator.DETECTOR, **estimator.UNTUNED)
     refs = [
         (
             "estimator untuned (chi2 gate 7.82)",
-            runtime.make_config(estimator.DETECTOR, untuned, f_min, prov),
+            runtime.make_config(estimator.DETECTOR, untuned, f_min, prov, robot),
             "config",
         )
     ]
@@ -251,7 +253,7 @@ def _references(tuned, out) -> list:
     refs.append(
         (
             "thesis defaults (p 99, per-rollout)",
-            runtime.make_config(thesis.DETECTOR, params, f_min, prov),
+            runtime.make_config(thesis.DETECTOR, params, f_min, prov, robot),
             "percentile",
         )
     )
@@ -260,7 +262,8 @@ def _references(tuned, out) -> list:
         (focchi.MULTI_LEG, {"eps": 1.0}, "Focchi multi-leg (eps 1 m/s)"),
     ):
         refs.append(
-            (name, runtime.make_config(det, core.make_params(det, **values), f_min, prov), "config")
+            (name, runtime.make_config(det, core.make_params(det, **values), f_min, prov, robot),
+             "config")  # fmt: skip
         )
     return refs  # fmt: skip
 

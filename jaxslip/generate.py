@@ -28,9 +28,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import data, sharding
+from jaxslip import data, robots, sharding
 from jaxslip.errors import InputError
-from jaxslip.model import gait, hyq, labels, scenarios, simulate
+from jaxslip.model import gait, labels, scenarios, simulate
+from jaxslip.robots.robot import Robot
 
 # What the default dataset keeps: everything a reader of the dataset uses.
 RECORD_DEFAULT = (
@@ -60,6 +61,13 @@ RECORD_ALL = simulate.RECORD_FIELDS
 RECORD_CHOICES = ("default", "all")
 GAIT_NAMES = {gait.CRAWL: "crawl", gait.TROT: "trot"}
 PER_ROLLOUT_KEYS = ("valid", "rollout_index", "gait")
+
+
+def robot_of(robot: Robot | str | None) -> Robot:
+    """A ``Robot`` of a robot, a shipped name or a spec path (None: ``robots.DEFAULT``)."""
+    if isinstance(robot, Robot):
+        return robot
+    return robots.load(robots.DEFAULT if robot is None else robot)
 
 
 def record_fields(record: str | Sequence[str] = "default") -> tuple[str, ...]:
@@ -98,9 +106,9 @@ def gait_names(params: simulate.RolloutParams) -> np.ndarray:
     return np.array([GAIT_NAMES[int(c)] for c in codes.reshape(-1)], "<U5")
 
 
-def solver_settings(model=None) -> dict:
+def solver_settings(robot: Robot, model=None) -> dict:
     """The physics settings that shape the rollouts (part of a dataset's identity)."""
-    model = hyq.hyq_model() if model is None else model
+    model = robot.mj_model() if model is None else model
     opt = model.opt
     return {
         "timestep_s": float(opt.timestep),
@@ -114,6 +122,7 @@ def solver_settings(model=None) -> dict:
 
 
 def header(
+    robot: Robot,
     scenario: str,
     rollouts: int,
     seconds: float,
@@ -125,7 +134,12 @@ def header(
     fields: tuple[str, ...],
     mesh=None,
 ) -> dict:
-    """The manifest fields that identify a simulated dataset, and its provenance."""
+    """The manifest fields that identify a simulated dataset, and its provenance.
+
+    ``robot`` is the runtime part of the robot (``Robot.to_config``: name, digest,
+    joint names, kinematic chain), so that every later stage — contact from
+    torques, kinematics, the exported config — reads the robot from the dataset.
+    """
     config = {
         # float32 results differ with the batch size at round-off level (XLA
         # compiles per shape), so the batch is part of the identity: a resume
@@ -133,14 +147,15 @@ def header(
         "batch_rollouts": int(batch),
         "chunk_steps": int(chunk_steps),
         "noise_scale": float(noise_scale),
-        "timestep_s": hyq.TIMESTEP_S,
-        "physics": solver_settings(),
+        "timestep_s": robot.timestep_s,
+        "physics": solver_settings(robot),
         "record": list(fields),
         "gait_defaults": {"stand_s": gait.STAND_S, "ramp_s": gait.RAMP_S},
     }
     if scenario == "random":
-        config["random_ranges"] = dataclasses.asdict(scenarios.RandomRanges())
+        config["random_ranges"] = dataclasses.asdict(scenarios.RandomRanges.for_robot(robot))
     return {
+        "robot": robot.to_config(),
         "scenario": scenario,
         "seed": int(seed),
         "rollouts": int(rollouts),
@@ -148,9 +163,9 @@ def header(
         "config": config,
         "labels": {
             "v_slip": float(v_slip),
-            "f_contact_min_n": labels.F_CONTACT_MIN_N,
-            "fall_height_m": simulate.FALL_HEIGHT_M,
-            "fall_angle_rad": simulate.FALL_ANGLE_RAD,
+            "f_contact_min_n": robot.defaults.label_contact_min_n,
+            "fall_height_m": robot.defaults.fall_height_m,
+            "fall_angle_rad": robot.defaults.fall_angle_rad,
         },
         "versions": data.versions(),
         "device": data.device_info(mesh),
@@ -159,6 +174,7 @@ def header(
 
 @dataclasses.dataclass(frozen=True)
 class _Plan:
+    robot: Robot
     scenario: str
     rollouts: int
     seconds: float
@@ -171,7 +187,7 @@ class _Plan:
 
     @property
     def n_steps(self) -> int:
-        return int(round(self.seconds / hyq.TIMESTEP_S))
+        return int(round(self.seconds / self.robot.timestep_s))
 
     @property
     def n_chunks(self) -> int:
@@ -194,7 +210,7 @@ def _simulate_chunks(
     repeats its first chunk (results dropped). ``on_steps(count, steps)``
     reports ``steps`` simulated for the ``count`` real rollouts of the group.
     """
-    mx = simulate.make_model()
+    mx = simulate.make_model(plan.robot)
     n_dev = mesh.devices.size
     for g in range(0, len(todo), n_dev):
         group = todo[g : g + n_dev]
@@ -202,13 +218,16 @@ def _simulate_chunks(
         padded = chunks + [chunks[0]] * (n_dev - len(group))
         # params and keys chunk by chunk, exactly as on one device
         per_chunk = [
-            scenarios.rollout_params(plan.scenario, plan.seed, i, plan.seconds, plan.noise_scale)
+            scenarios.rollout_params(
+                plan.robot, plan.scenario, plan.seed, i, plan.seconds, plan.noise_scale
+            )
             for i, _ in padded
         ]
         params = jax.tree.map(lambda *x: jnp.concatenate(x), *per_chunk)
         keys = jnp.concatenate([scenarios.sim_keys(plan.seed, i) for i, _ in padded])
         count = sum(c for _, c in chunks)
         out = simulate.simulate_batch(
+            plan.robot,
             mx,
             params,
             keys,
@@ -238,6 +257,7 @@ def _run(
     """Simulates (and writes, with ``out_dir``) a plan; returns (manifest, arrays or None)."""
     mesh = sharding.rollout_mesh(devices)
     head = header(
+        plan.robot,
         plan.scenario,
         plan.rollouts,
         plan.seconds,
@@ -331,12 +351,14 @@ def _read_chunk(writer: data.DatasetWriter, b: int) -> dict:
         raise InputError(str(path), None, f"unreadable chunk ({err})") from None
 
 
-def _plan(scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale, record):
+def _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale,
+          record):  # fmt: skip
     if scenario not in scenarios.SCENARIOS:
         raise InputError(
             "--scenario", None, f"unknown scenario {scenario!r}; one of {list(scenarios.SCENARIOS)}"
         )
     return _Plan(
+        robot=robot_of(robot),
         scenario=scenario,
         rollouts=int(rollouts),
         seconds=float(seconds),
@@ -362,6 +384,7 @@ def generate_dataset(
     on_progress: Callable[[int, int], None] | None = None,
     devices: sharding.Devices = None,
     record: str | Sequence[str] = "default",
+    robot: Robot | str | None = None,
 ) -> dict:
     """Simulates a scenario and writes it as a dataset (``jaxslip.data``).
 
@@ -395,11 +418,14 @@ def generate_dataset(
         local devices).
       record: the time series to keep (``record_fields``): ``"default"``,
         ``"all"`` or field names.
+      robot: the robot (a ``Robot``, a shipped name or a spec path; default
+        ``robots.DEFAULT``).
 
     Returns:
       The final manifest (dict).
     """
-    plan = _plan(scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale, record)
+    plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
+                 noise_scale, record)  # fmt: skip
     return _run(plan, out_dir, False, on_progress, devices)[0]
 
 
@@ -416,6 +442,7 @@ def simulate_scenario(
     devices: sharding.Devices = None,
     record: str | Sequence[str] = "default",
     out_dir=None,
+    robot: Robot | str | None = None,
 ) -> data.MemoryDataset:
     """Simulates a scenario into memory; the same arrays a dataset directory loads to.
 
@@ -429,10 +456,12 @@ def simulate_scenario(
       directory's manifest (``in_memory`` True and no chunk list without
       ``out_dir``).
     """
-    plan = _plan(scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale, record)
+    plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
+                 noise_scale, record)  # fmt: skip
     manifest, arrays = _run(plan, out_dir, True, on_progress, devices)
     name = (
-        f"<{scenario} simulated in memory: seed {plan.seed}, {plan.rollouts} rollouts>"
+        f"<{plan.robot.name} {scenario} simulated in memory: seed {plan.seed}, "
+        f"{plan.rollouts} rollouts>"
         if out_dir is None
         else data.describe(out_dir)
     )
@@ -446,5 +475,6 @@ __all__ = [
     "gait_names",
     "generate_dataset",
     "record_fields",
+    "robot_of",
     "simulate_scenario",
 ]

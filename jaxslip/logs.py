@@ -1,55 +1,60 @@
 """Robot-log readers: NPZ, CSV and ROS1/ROS2 bags -> one dict of named arrays.
 
-Every reader returns the SPEC §10 robot-log names, validated and foot-level:
+A reader delivers what the file has, validated, under the SPEC §10/§11 names
+(``jaxslip.schema``); which of them a detector needs is the detector's
+business (``Detector.inputs``: only a missing *needed* key is an error, and it
+names the key and the detector, ``jaxslip.detect.core.check_inputs``):
 
-* ``t`` (T,) float64 [s], finite, strictly increasing, T >= 2;
-* ``foot_pos_b``, ``foot_vel_b``, ``foot_pos_des_b``, ``foot_vel_des_b``
-  (T, 4, 3) float64, B frame [m, m/s] — read directly, or computed from
-  joint-level ``q``, ``qd``, ``q_des``, ``qd_des`` (T, 12) through the model's
-  kinematics (``jaxslip.model.foot_positions`` / ``foot_velocities``);
-* ``contact`` (T, 4) bool — read, or, when absent, estimated from ``tau``
-  (T, 12) with ``jaxslip.model.contact.estimate_contact`` (SPEC §3) and the
-  optional ``gravity_b`` (T, 3) gravity direction in B (default level
-  ground); the estimated GRFs are returned as ``grf_b`` (T, 4, 3) [N].
+* ``t`` (T,) float64 [s], finite, strictly increasing, T >= 2 (always);
+* joint level ``q``, ``qd`` (measured), ``q_des``, ``qd_des`` (desired), ``tau``
+  (T, 12) float64 [rad, rad/s, Nm], legs LF, RF, LH, RH × HAA, HFE, KFE;
+* foot level ``foot_pos_b``, ``foot_vel_b`` (measured), ``foot_pos_des_b``,
+  ``foot_vel_des_b`` (desired) (T, 4, 3) float64, B frame [m, m/s] — read
+  directly or, where absent, computed from the joint-level arrays through the
+  robot's kinematic chain (``jaxslip.model.kinematics``; ``robot``); desired
+  states are needed only by the thesis and Focchi one-leg rules;
+* ``contact`` (T, 4) bool — read, or, when absent and ``q``, ``qd``, ``tau``
+  are there, estimated from the torques (SPEC §3, ``jaxslip.model.contact``)
+  with ``gravity_b`` (default level ground); the estimated GRFs are returned as
+  ``grf_b`` (T, 4, 3) [N];
+* IMU (SPEC §11): ``imu_gyro_b`` (T, 3) [rad/s], ``imu_acc_b`` (T, 3)
+  specific force [m/s²], ``gravity_b`` (T, 3) unit gravity direction in B,
+  ``base_quat_w`` (T, 4) attitude (w, x, y, z). Where ``gravity_b`` is absent
+  it comes from ``base_quat_w`` (Rᵀ (0, 0, −1)), or else from the
+  accelerometer (``gravity_from_accelerometer``: the low-passed specific force,
+  good while the trunk does not accelerate for long; a note says so).
 
-Joint-level inputs present in the file (``q``, ``qd``, ``tau``, ...) are
-passed through, and so are the IMU readings some detectors need (SPEC §11):
-``imu_gyro_b`` (T, 3) [rad/s], ``imu_acc_b`` (T, 3) specific force [m/s²],
-``gravity_b`` (T, 3) unit gravity direction in B (normalised) and
-``base_quat_w`` (T, 4) the attitude estimate (w, x, y, z; normalised). A
-detector whose input is missing names it (``jaxslip.detect.core.check_inputs``).
-Anything wrong — unreadable file, missing key or column,
-wrong shape, NaN/inf, time not strictly increasing — raises ``InputError``
-naming the file and the field.
+An NPZ log may also hold ``robot`` (a string): the name of the robot it was
+recorded on, checked against the config's (``jaxslip.detect.runtime``).
+Anything wrong — unreadable file, missing column of a key, wrong shape,
+NaN/inf, time not strictly increasing — raises ``InputError`` naming the file
+and the field.
 
 CSV format: one header row of column names, then one row per sample, comma
-separated, numbers only. Column names (LEG in LF RF LH RH, AXIS in x y z,
-JOINT in HAA HFE KFE):
+separated, numbers only. Column names (``jaxslip.schema.csv_columns``; LEG in
+LF RF LH RH, AXIS in x y z, JOINT in HAA HFE KFE, the joint roles whatever
+the robot calls them): ``t``; ``foot_pos_b_LEG_AXIS`` ... (e.g.
+``foot_vel_des_b_RH_z``); ``q_LEG_JOINT``, ``qd_LEG_JOINT``, ``q_des_LEG_JOINT``,
+``qd_des_LEG_JOINT``, ``tau_LEG_JOINT`` (e.g. ``q_LF_HAA``); ``contact_LEG`` (0
+or 1); ``gravity_b_AXIS``, ``imu_gyro_b_AXIS``, ``imu_acc_b_AXIS``;
+``base_quat_w_w`` ... ``base_quat_w_z``. Each array is all of its columns or
+none.
 
-* ``t``;
-* foot level: ``foot_pos_b_LEG_AXIS``, ``foot_vel_b_LEG_AXIS``,
-  ``foot_pos_des_b_LEG_AXIS``, ``foot_vel_des_b_LEG_AXIS``
-  (e.g. ``foot_vel_des_b_RH_z``);
-* or joint level: ``q_LEG_JOINT``, ``qd_LEG_JOINT``, ``q_des_LEG_JOINT``,
-  ``qd_des_LEG_JOINT`` (e.g. ``q_LF_HAA``);
-* ``contact_LEG`` (0 or 1), or ``tau_LEG_JOINT`` and optionally
-  ``gravity_b_AXIS``;
-* IMU (optional): ``imu_gyro_b_AXIS``, ``imu_acc_b_AXIS``, ``gravity_b_AXIS``,
-  ``base_quat_w_w``, ``base_quat_w_x``, ``base_quat_w_y``, ``base_quat_w_z``.
-
-ROS bags (ROS1 ``.bag`` files, ROS2 bag folders; read with ``rosbags``):
-two ``sensor_msgs/JointState`` topics, the measured joint states
-(position → q, velocity → qd, effort → tau) and the desired ones (position
-→ q_des, velocity → qd_des), and optionally a ``sensor_msgs/Imu`` topic
+ROS bags (ROS1 ``.bag`` files, ROS2 bag folders; read with ``rosbags``): a
+``sensor_msgs/JointState`` topic of the measured joints (position → q,
+velocity → qd, effort → tau), optionally one of the desired joints (position →
+q_des, velocity → qd_des), and optionally a ``sensor_msgs/Imu`` topic
 (angular_velocity → imu_gyro_b, linear_acceleration → imu_acc_b, the specific
-force in the IMU frame, taken as B; orientation → base_quat_w and
-gravity_b = Rᵀ (0, 0, −1)), held at the measured joint-state stamps; names are
-configurable (``RosTopics``). Joints
-are matched by name (``lf_haa_joint``, ``LF_HAA``, ... case-insensitive).
-Time is the header stamp (the bag's receive time when the stamp is zero);
-each measured sample is paired with the latest desired sample not after it,
-and measured samples before the first desired one are dropped. Contact is
-estimated from the efforts, on level ground.
+force in the IMU frame, taken as B; orientation → base_quat_w and gravity_b =
+Rᵀ (0, 0, −1) when the orientation is set, else gravity from the
+accelerometer), each held at the measured joint-state stamps (zero-order
+hold; measured samples before the first desired or IMU sample are dropped).
+Topic names are configurable (``RosTopics``). Joints are matched by name
+through the robot's map (``robot.joint_names``: ``lf_haa_joint`` for HyQ,
+``FR_hip_joint`` for a Unitree robot, with or without ``_joint``,
+case-insensitive; jaxslip's ``LF_HAA`` also matches); a bag whose joints are
+not the robot's is refused naming the missing joint. Time is the header stamp
+(the bag's receive time when the stamp is zero).
 """
 
 import functools
@@ -60,43 +65,30 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxslip import rotations
+from jaxslip import rotations, schema
 from jaxslip.errors import InputError
-from jaxslip.model.hyq import JOINTS_PER_LEG as JOINTS
-from jaxslip.model.hyq import LEGS
+from jaxslip.schema import (
+    FOOT_FROM_JOINTS,
+    FOOT_KEYS,
+    IMU_KEYS,
+    JOINT_KEYS,
+    ORIENTATION_KEY,
+)
 
-AXES = ("x", "y", "z")
-# The SPEC §10/§11 log keys, defined once (detectors name their inputs with these).
-FOOT_KEYS = ("foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")
-JOINT_KEYS = ("q", "qd", "q_des", "qd_des")
-IMU_KEYS = ("imu_gyro_b", "imu_acc_b")
-ORIENTATION_KEY = "base_quat_w"  # (T, 4) attitude estimate (w, x, y, z), B -> W
-DEFAULT_CONTACT_F_MIN = 50.0
-
-# Column suffixes per array layout (CSV).
-_LAYOUTS = {
-    (4, 3): [f"{leg}_{ax}" for leg in LEGS for ax in AXES],
-    (12,): [f"{leg}_{j}" for leg in LEGS for j in JOINTS],
-    (4,): list(LEGS),
-    (3,): list(AXES),
-    "quat": ["w", "x", "y", "z"],
-}
-_CSV_ARRAYS = {
-    **{k: (4, 3) for k in FOOT_KEYS},
-    **{k: (12,) for k in (*JOINT_KEYS, "tau")},
-    "contact": (4,),
-    "gravity_b": (3,),
-    **{k: (3,) for k in IMU_KEYS},
-    ORIENTATION_KEY: "quat",
-}
+#: Time constant of the accelerometer low-pass that estimates gravity [s].
+GRAVITY_FROM_ACC_S = 1.0
+#: Keys a log may carry besides ``t`` (``jaxslip.schema.LOG_KEYS``).
+LOG_KEYS = tuple(schema.LOG_KEYS)
+CSV_KEYS = tuple(schema.LOG_KEYS)
 
 
 class RosTopics(NamedTuple):
     """Topic names of a ROS bag log.
 
-    ``joint_states`` and ``joint_states_des`` are ``sensor_msgs/JointState``;
-    ``imu`` is ``sensor_msgs/Imu`` (optional in the bag: without it the log has
-    no IMU keys, and a detector that needs them exits naming the key).
+    ``joint_states`` is ``sensor_msgs/JointState`` (required); ``joint_states_des``
+    the desired joint states (optional: only the thesis and Focchi one-leg rules
+    read them); ``imu`` is ``sensor_msgs/Imu`` (optional in the bag: without it
+    the log has no IMU keys, and a detector that needs them exits naming the key).
     """
 
     joint_states: str = "/joint_states"
@@ -130,15 +122,71 @@ def _array(raw, key, shape, source, dtype=np.float64) -> np.ndarray:
     return arr
 
 
+def _directions(arr: np.ndarray, source: str, key: str) -> np.ndarray:
+    norm = np.linalg.norm(arr, axis=-1)
+    if not np.all(norm > 0):
+        _fail(source, key, "must be non-zero vectors")
+    return arr / norm[:, None]
+
+
+def gravity_from_accelerometer(
+    t: np.ndarray, imu_acc_b: np.ndarray, time_constant_s: float = GRAVITY_FROM_ACC_S
+) -> np.ndarray:
+    """Gravity direction in B from the accelerometer, for logs without an attitude estimate.
+
+    The specific force is f = a − g; where the trunk's acceleration a averages
+    out, the low-passed −f points along g. A causal first-order low-pass
+    (SPEC §10's filter, RC = ``time_constant_s``) of −f, normalised. Good on
+    level and gently sloped ground at walking accelerations; it lags fast
+    attitude changes by about the time constant.
+
+    Args:
+      t: (T,) sample times [s].
+      imu_acc_b: (T, 3) specific force in B [m/s²].
+      time_constant_s: RC of the low-pass [s].
+
+    Returns:
+      (T, 3) unit gravity directions in B.
+    """
+    out = np.empty_like(imu_acc_b)
+    y = -imu_acc_b[0]
+    out[0] = y
+    dt = np.diff(t)
+    a = dt / (time_constant_s + dt)
+    for k in range(1, len(t)):
+        y = y + a[k - 1] * (-imu_acc_b[k] - y)
+        out[k] = y
+    norm = np.linalg.norm(out, axis=-1, keepdims=True)
+    return out / np.where(norm > 0, norm, 1.0)
+
+
+def _robot(robot):
+    """The robot whose kinematics joint-level logs need (None: ``robots.DEFAULT``)."""
+    if robot is not None:
+        return robot
+    from jaxslip import robots
+
+    return robots.load(robots.DEFAULT)
+
+
 def normalize_log(
-    raw: dict, source: str, contact_f_min: float = DEFAULT_CONTACT_F_MIN
+    raw: dict,
+    source: str,
+    robot=None,
+    contact_f_min: float | None = None,
+    notes: list | None = None,
 ) -> dict[str, np.ndarray]:
-    """Validates a dict of SPEC §10 log arrays and brings it to foot level.
+    """Validates a dict of SPEC §10/§11 log arrays; adds what the robot's model derives.
 
     Args:
       raw: mapping of names to arrays, as in an NPZ log.
       source: the file name, for error messages.
-      contact_f_min: F_min [N] when contact is estimated from ``tau``.
+      robot: the ``jaxslip.robots.Robot`` whose kinematics and contact model turn
+        joint-level arrays into foot level (a config's robot needs no MuJoCo);
+        None: ``robots.DEFAULT``, loaded only if needed.
+      contact_f_min: F_min [N] when contact is estimated from ``tau``; None: the
+        robot's default.
+      notes: a list to which what was estimated rather than read is appended.
 
     Returns:
       The validated log dict (see the module docstring).
@@ -146,6 +194,7 @@ def normalize_log(
     Raises:
       InputError: naming ``source`` and the field at fault.
     """
+    notes = [] if notes is None else notes
     if "t" not in raw:
         _fail(source, "t", "missing")
     t = np.asarray(raw["t"])
@@ -158,19 +207,20 @@ def normalize_log(
         k = int(np.argmax(~(steps > 0))) + 1
         _fail(source, "t", f"not strictly increasing at index {k} ({t[k - 1]!r} -> {t[k]!r})")
     out = {"t": t}
+    if "robot" in raw:
+        name = np.asarray(raw["robot"])
+        if name.shape != () or name.dtype.kind not in "US":
+            _fail(source, "robot", "must be the robot's name (a string)")
+        out["robot"] = np.asarray(str(name))
     for key in (*JOINT_KEYS, "tau"):
         if key in raw:
-            out[key] = _array(raw, key, (n, 12), source)
-    if all(k in raw for k in FOOT_KEYS):
-        for key in FOOT_KEYS:
+            out[key] = _array(raw, key, (n, schema.NUM_JOINTS), source)
+    for key in FOOT_KEYS:
+        if key in raw:
             out[key] = _array(raw, key, (n, 4, 3), source)
-    elif all(k in raw for k in JOINT_KEYS):
-        out.update(_feet_from_joints(out))
-    else:
-        have_foot = sum(k in raw for k in FOOT_KEYS)
-        keys = FOOT_KEYS if have_foot >= sum(k in raw for k in JOINT_KEYS) else JOINT_KEYS
-        missing = next(k for k in keys if k not in raw)
-        _fail(source, missing, f"missing (need all of {', '.join(keys)})")
+    missing_feet = [k for k in FOOT_KEYS if k not in out and _has_joints_for(k, out)]
+    if missing_feet:
+        out.update(_feet_from_joints(out, missing_feet, _robot(robot)))
     for key in IMU_KEYS:  # IMU readings (SPEC §11), passed through
         if key in raw:
             out[key] = _array(raw, key, (n, 3), source)
@@ -180,60 +230,84 @@ def normalize_log(
         if not np.all(norm > 0):
             _fail(source, ORIENTATION_KEY, "must be non-zero quaternions (w, x, y, z)")
         out[ORIENTATION_KEY] = quat / norm[:, None]
-    gravity = None
     if "gravity_b" in raw:
-        gravity = _array(raw, "gravity_b", (n, 3), source)
-        norm = np.linalg.norm(gravity, axis=-1)
-        if not np.all(norm > 0):
-            _fail(source, "gravity_b", "must be non-zero direction vectors")
-        gravity = gravity / norm[:, None]
-        out["gravity_b"] = gravity
+        out["gravity_b"] = _directions(_array(raw, "gravity_b", (n, 3), source), source,
+                                       "gravity_b")  # fmt: skip
+    elif ORIENTATION_KEY in out:
+        out["gravity_b"] = -rotations.quat_to_mat(out[ORIENTATION_KEY])[:, 2, :]
+        notes.append("gravity_b: from the attitude estimate base_quat_w")
+    elif "imu_acc_b" in out:
+        out["gravity_b"] = gravity_from_accelerometer(t, out["imu_acc_b"])
+        notes.append(f"gravity_b: not in the log; estimated from the accelerometer "
+                     f"({GRAVITY_FROM_ACC_S:g} s low-pass of the specific force)")  # fmt: skip
+    if "stance_planned" in raw:
+        out["stance_planned"] = _bool_array(raw, "stance_planned", n, source)
     if "contact" in raw:
-        contact = _array(raw, "contact", (n, 4), source)
-        if not np.all((contact == 0) | (contact == 1)):
-            _fail(source, "contact", "must be boolean (0 or 1)")
-        out["contact"] = contact.astype(bool)
-    else:
-        for key in ("q", "qd", "tau"):
-            if key not in out:
-                _fail(
-                    source, key, "missing (contact is absent, so it is estimated from q, qd, tau)"
-                )
-        out["grf_b"], out["contact"] = _estimate_contact(out, gravity, contact_f_min)
+        out["contact"] = _bool_array(raw, "contact", n, source)
+    elif all(k in out for k in ("q", "qd", "tau")):
+        rb = _robot(robot)
+        f_min = rb.contact_f_min_n if contact_f_min is None else contact_f_min
+        out["grf_b"], out["contact"] = _estimate_contact(out, out.get("gravity_b"), f_min, rb)
+        notes.append(f"contact: estimated from the joint torques (F_min {f_min:g} N)")
     return out
 
 
+def _bool_array(raw, key, n, source) -> np.ndarray:
+    arr = _array(raw, key, (n, 4), source)
+    if not np.all((arr == 0) | (arr == 1)):
+        _fail(source, key, "must be boolean (0 or 1)")
+    return arr.astype(bool)
+
+
+def _has_joints_for(foot_key: str, arrays: dict) -> bool:
+    """Whether the joint-level arrays that give ``foot_key`` are there."""
+    src = FOOT_FROM_JOINTS[foot_key]
+    need = ("q",) if src == "q" else ("q_des",) if src == "q_des" else (
+        ("q", "qd") if src == "qd" else ("q_des", "qd_des"))  # fmt: skip
+    return all(k in arrays for k in need)
+
+
 @functools.cache
-def _jitted():
-    """The jit-compiled model functions the readers use (built once, on first use)."""
+def _jitted(robot):
+    """The jit-compiled model functions the readers use, for one robot (built on first use)."""
     import jax
 
-    from jaxslip.model import kinematics
-    from jaxslip.model.contact import estimate_contact
+    from jaxslip.model import contact, kinematics
 
-    feet = jax.jit(lambda q, qd: (kinematics.foot_positions(q), kinematics.foot_velocities(q, qd)))
-    return feet, jax.jit(estimate_contact, static_argnames=("f_min",))
+    def feet(q, qd):
+        kin = kinematics.leg_kinematics(robot, q)
+        return kin.foot_pos, kinematics.foot_velocities(robot, q, qd, kin)
+
+    def estimate(q, qd, tau, gravity_b, f_min):
+        return contact.estimate_contact(robot, q, qd, tau, gravity_b, f_min)
+
+    return jax.jit(feet), jax.jit(estimate, static_argnames=("f_min",))
 
 
-def _feet_from_joints(arrays: dict) -> dict[str, np.ndarray]:
+def _feet_from_joints(arrays: dict, keys: list[str], robot) -> dict[str, np.ndarray]:
     import jax
 
-    feet, _ = _jitted()
+    feet, _ = _jitted(robot)
+    out = {}
     with jax.enable_x64(True):
-        pos, vel = feet(arrays["q"], arrays["qd"])
-        pos_d, vel_d = feet(arrays["q_des"], arrays["qd_des"])
-        return {
-            "foot_pos_b": np.asarray(pos),
-            "foot_vel_b": np.asarray(vel),
-            "foot_pos_des_b": np.asarray(pos_d),
-            "foot_vel_des_b": np.asarray(vel_d),
-        }
+        for q_key, qd_key, pos_key, vel_key in (("q", "qd", "foot_pos_b", "foot_vel_b"),
+                                                ("q_des", "qd_des", "foot_pos_des_b",
+                                                 "foot_vel_des_b")):  # fmt: skip
+            if pos_key not in keys and vel_key not in keys:
+                continue
+            qd = arrays.get(qd_key, np.zeros_like(arrays[q_key]))
+            pos, vel = feet(arrays[q_key], qd)
+            if pos_key in keys:
+                out[pos_key] = np.asarray(pos)
+            if vel_key in keys:
+                out[vel_key] = np.asarray(vel)
+    return out
 
 
-def _estimate_contact(arrays: dict, gravity_b, f_min: float):
+def _estimate_contact(arrays: dict, gravity_b, f_min: float, robot):
     import jax
 
-    _, estimate = _jitted()
+    _, estimate = _jitted(robot)
     with jax.enable_x64(True):
         force, contact = estimate(
             arrays["q"], arrays["qd"], arrays["tau"], gravity_b, f_min=float(f_min)
@@ -241,7 +315,8 @@ def _estimate_contact(arrays: dict, gravity_b, f_min: float):
         return np.asarray(force), np.asarray(contact, bool)
 
 
-def read_npz(path: str | os.PathLike, contact_f_min: float = DEFAULT_CONTACT_F_MIN) -> dict:
+def read_npz(path: str | os.PathLike, robot=None, contact_f_min: float | None = None,
+             notes: list | None = None) -> dict:  # fmt: skip
     """Reads a SPEC §10 ``.npz`` robot log (see the module docstring)."""
     source = os.fspath(path)
     try:
@@ -256,17 +331,16 @@ def read_npz(path: str | os.PathLike, contact_f_min: float = DEFAULT_CONTACT_F_M
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         _fail(source, None, f"cannot read NPZ log: {err}")
-    return normalize_log(raw, source, contact_f_min)
+    return normalize_log(raw, source, robot, contact_f_min, notes)
 
 
 def csv_columns(name: str) -> list[str]:
     """CSV column names of log array ``name`` (e.g. ``csv_columns("q")``)."""
-    if name == "t":
-        return ["t"]
-    return [f"{name}_{suffix}" for suffix in _LAYOUTS[_CSV_ARRAYS[name]]]
+    return schema.csv_columns(name)
 
 
-def read_csv(path: str | os.PathLike, contact_f_min: float = DEFAULT_CONTACT_F_MIN) -> dict:
+def read_csv(path: str | os.PathLike, robot=None, contact_f_min: float | None = None,
+             notes: list | None = None) -> dict:  # fmt: skip
     """Reads a CSV robot log with the column names of the module docstring."""
     source = os.fspath(path)
     try:
@@ -296,7 +370,7 @@ def read_csv(path: str | os.PathLike, contact_f_min: float = DEFAULT_CONTACT_F_M
     data = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(names))
     col = {c: j for j, c in enumerate(names)}
     raw = {}
-    for key in ("t", *_CSV_ARRAYS):
+    for key in ("t", *CSV_KEYS):
         cols = csv_columns(key)
         present = [c in col for c in cols]
         if not any(present):
@@ -304,10 +378,8 @@ def read_csv(path: str | os.PathLike, contact_f_min: float = DEFAULT_CONTACT_F_M
         if not all(present):
             _fail(source, cols[present.index(False)], f"missing column (needed for {key})")
         arr = data[:, [col[c] for c in cols]]
-        raw[key] = arr[:, 0] if key == "t" else arr.reshape((len(rows), len(cols)))
-        if key != "t" and _CSV_ARRAYS[key] == (4, 3):
-            raw[key] = raw[key].reshape(len(rows), 4, 3)
-    return normalize_log(raw, source, contact_f_min)
+        raw[key] = arr[:, 0] if key == "t" else arr.reshape((len(rows),) + schema.shape(key))
+    return normalize_log(raw, source, robot, contact_f_min, notes)
 
 
 def _is_float(text: str) -> bool:
@@ -318,25 +390,41 @@ def _is_float(text: str) -> bool:
     return True
 
 
-def _joint_order(names: list[str], source: str, topic: str) -> list[int]:
-    norm = [n.lower().removesuffix("_joint").replace("-", "_").replace(" ", "_") for n in names]
+def _norm_name(name: str) -> str:
+    return name.lower().removesuffix("_joint").replace("-", "_").replace(" ", "_")
+
+
+def joint_order(names: list[str], robot, source: str, topic: str) -> list[int]:
+    """Indices into ``names`` of the robot's 12 joints in jaxslip's order.
+
+    A joint matches the robot's own name (``robot.joint_names``) or jaxslip's
+    role name (``LF_HAA``), with or without ``_joint``, case-insensitive.
+
+    Raises:
+      InputError: a joint of the robot is not among ``names`` (naming it).
+    """
+    norm = [_norm_name(n) for n in names]
     order = []
-    for leg in LEGS:
-        for joint in JOINTS:
-            key = f"{leg}_{joint}".lower()
-            if key not in norm:
-                _fail(source, f"{topic}.name", f"joint {key} not found in {names}")
-            order.append(norm.index(key))
+    roles = [f"{leg}_{j}".lower() for leg in schema.LEGS for j in schema.JOINT_ROLES]
+    for own, role in zip(robot.joint_names, roles, strict=True):
+        for key in (_norm_name(own), role):
+            if key in norm:
+                order.append(norm.index(key))
+                break
+        else:
+            _fail(source, f"{topic}.name", f"joint {own!r} of robot {robot.name!r} not found "
+                  f"in {names}")  # fmt: skip
     return order
 
 
-def _read_joint_states(reader, connections, source, topic, fields):
+def _read_joint_states(reader, connections, source, topic, fields, robot):
     times, values = [], {f: [] for f in fields}
-    order = None
+    order, names = None, None
     for conn, stamp_ns, raw in reader.messages(connections=connections):
         msg = reader.deserialize(raw, conn.msgtype)
-        if order is None or len(msg.name) != len(order):
-            order = _joint_order(list(msg.name), source, topic)
+        if order is None or list(msg.name) != names:
+            names = list(msg.name)
+            order = joint_order(names, robot, source, topic)
         sec = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         times.append(sec if sec > 0 else stamp_ns * 1e-9)
         for f in fields:
@@ -354,7 +442,9 @@ def _read_joint_states(reader, connections, source, topic, fields):
 def read_rosbag(
     path: str | os.PathLike,
     topics: RosTopics = DEFAULT_TOPICS,
-    contact_f_min: float = DEFAULT_CONTACT_F_MIN,
+    robot=None,
+    contact_f_min: float | None = None,
+    notes: list | None = None,
 ) -> dict:
     """Reads a ROS1 ``.bag`` or ROS2 bag folder log (see the module docstring)."""
     source = os.fspath(path)
@@ -363,22 +453,30 @@ def read_rosbag(
         from rosbags.typesys import Stores, get_typestore
     except ImportError:
         _fail(source, None, "reading ROS bags needs the 'rosbags' package (pip install rosbags)")
+    rb = _robot(robot)
+    notes = [] if notes is None else notes
     try:
         with AnyReader([Path(source)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as rd:
             by_topic = {}
             for conn in rd.connections:
                 by_topic.setdefault(conn.topic, []).append(conn)
+            if topics.joint_states not in by_topic:
+                _fail(source, topics.joint_states,
+                      f"topic not in bag (topics: {sorted(by_topic)})")  # fmt: skip
             for topic in (topics.joint_states, topics.joint_states_des):
-                if topic not in by_topic:
-                    _fail(source, topic, f"topic not in bag (topics: {sorted(by_topic)})")
-                msgtype = by_topic[topic][0].msgtype
-                if not msgtype.endswith("JointState"):
-                    _fail(source, topic, f"must be sensor_msgs/JointState, not {msgtype}")
+                if topic in by_topic:
+                    msgtype = by_topic[topic][0].msgtype
+                    if not msgtype.endswith("JointState"):
+                        _fail(source, topic, f"must be sensor_msgs/JointState, not {msgtype}")
             act_topic, des_topic = topics.joint_states, topics.joint_states_des
             fields = ("position", "velocity", "effort")
-            t, act = _read_joint_states(rd, by_topic[act_topic], source, act_topic, fields)
-            fields = ("position", "velocity")
-            t_des, des = _read_joint_states(rd, by_topic[des_topic], source, des_topic, fields)
+            t, act = _read_joint_states(rd, by_topic[act_topic], source, act_topic, fields, rb)
+            des = None
+            if des_topic in by_topic:
+                fields = ("position", "velocity")
+                des = _read_joint_states(rd, by_topic[des_topic], source, des_topic, fields, rb)
+            else:
+                notes.append(f"{des_topic}: not in the bag (no desired joint states)")
             imu = None
             if topics.imu in by_topic:
                 msgtype = by_topic[topics.imu][0].msgtype
@@ -389,29 +487,27 @@ def read_rosbag(
         raise
     except Exception as err:  # noqa: BLE001 - rosbags raises many types for broken bags
         _fail(source, None, f"cannot read ROS bag: {err}")
-    # Zero-order hold of the desired states at the measured time stamps.
-    idx = np.searchsorted(t_des, t, side="right") - 1
-    keep = idx >= 0
-    idx = idx[keep]
-    raw = {
-        "t": t[keep],
-        "q": act["position"][keep],
-        "qd": act["velocity"][keep],
-        "tau": act["effort"][keep],
-        "q_des": des["position"][idx],
-        "qd_des": des["velocity"][idx],
-    }
+    raw = {"t": t, "q": act["position"], "qd": act["velocity"], "tau": act["effort"]}
+    if des is not None:  # zero-order hold of the desired states at the measured stamps
+        t_des, values = des
+        raw = _hold(raw, t_des, {"q_des": values["position"], "qd_des": values["velocity"]})
     if imu is not None:  # zero-order hold of the IMU at the measured time stamps
         t_imu, values = imu
-        j = np.searchsorted(t_imu, raw["t"], side="right") - 1
-        first = j >= 0
-        raw = {k: v[first] for k, v in raw.items()}
-        raw.update({k: v[j[first]] for k, v in values.items()})
-    return normalize_log(raw, source, contact_f_min)
+        raw = _hold(raw, t_imu, values)
+    return normalize_log(raw, source, rb, contact_f_min, notes)
+
+
+def _hold(raw: dict, t_src: np.ndarray, values: dict) -> dict:
+    """``raw`` with ``values`` (sampled at ``t_src``) held at ``raw["t"]``, earlier rows dropped."""
+    j = np.searchsorted(t_src, raw["t"], side="right") - 1
+    keep = j >= 0
+    out = {k: v[keep] for k, v in raw.items()}
+    out.update({k: v[j[keep]] for k, v in values.items()})
+    return out
 
 
 def _read_imu(reader, connections, source, topic):
-    """``sensor_msgs/Imu`` → times and (T, ...) gyro, specific force, attitude, gravity in B."""
+    """``sensor_msgs/Imu`` → times and (T, ...) gyro, specific force and, if set, the attitude."""
     times, gyro, acc, quat = [], [], [], []
     for conn, stamp_ns, raw in reader.messages(connections=connections):
         msg = reader.deserialize(raw, conn.msgtype)
@@ -425,17 +521,15 @@ def _read_imu(reader, connections, source, topic):
         _fail(source, topic, "no messages on this topic")
     order = np.argsort(np.asarray(times), kind="stable")
     quat = np.asarray(quat, np.float64)[order]
-    norm = np.linalg.norm(quat, axis=-1)
-    if not np.all(norm > 0):
-        _fail(source, f"{topic}.orientation", "must hold the attitude estimate (a unit quaternion)")
-    rot = rotations.quat_to_mat(quat / norm[:, None])  # B -> W
-    gravity_b = -rot[:, 2, :]  # R^T (0, 0, -1): the world's down direction in B
     values = {
         "imu_gyro_b": np.asarray(gyro, np.float64)[order],
         "imu_acc_b": np.asarray(acc, np.float64)[order],
-        ORIENTATION_KEY: quat,
-        "gravity_b": gravity_b,
     }
+    # an IMU without an attitude estimate publishes a zero orientation (ROS
+    # convention: orientation_covariance[0] = -1); then gravity comes from the
+    # accelerometer (normalize_log)
+    if np.all(np.linalg.norm(quat, axis=-1) > 0):
+        values[ORIENTATION_KEY] = quat
     return np.asarray(times)[order], values
 
 
@@ -443,12 +537,22 @@ def read_log(
     path: str | os.PathLike,
     *,
     topics: RosTopics = DEFAULT_TOPICS,
-    contact_f_min: float = DEFAULT_CONTACT_F_MIN,
+    robot=None,
+    contact_f_min: float | None = None,
+    notes: list | None = None,
 ) -> dict[str, np.ndarray]:
     """Reads a robot log of any supported format, chosen by its name.
 
     ``.npz`` → ``read_npz``, ``.csv`` → ``read_csv``, ``.bag`` or a folder
     (ROS2 bag) or ``.db3``/``.mcap`` → ``read_rosbag``.
+
+    Args:
+      path: the log.
+      topics: ROS topic names.
+      robot: the robot whose kinematics and contact model joint-level logs need
+        (None: ``robots.DEFAULT``, loaded only if needed).
+      contact_f_min: F_min [N] of the contact estimate (None: the robot's).
+      notes: a list to which what was estimated rather than read is appended.
 
     Raises:
       InputError: unknown format, unreadable or invalid log.
@@ -458,11 +562,12 @@ def read_log(
         _fail(source, None, "no such file")
     suffix = Path(source).suffix.lower()
     if suffix == ".npz":
-        return read_npz(source, contact_f_min)
+        return read_npz(source, robot, contact_f_min, notes)
     if suffix == ".csv":
-        return read_csv(source, contact_f_min)
+        return read_csv(source, robot, contact_f_min, notes)
     if os.path.isdir(source) or suffix == ".bag":
-        return read_rosbag(source, topics, contact_f_min)
+        return read_rosbag(source, topics, robot, contact_f_min, notes)
     if suffix in (".db3", ".mcap"):
-        return read_rosbag(os.path.dirname(os.path.abspath(source)), topics, contact_f_min)
+        return read_rosbag(os.path.dirname(os.path.abspath(source)), topics, robot,
+                           contact_f_min, notes)  # fmt: skip
     _fail(source, None, "unknown log format (expected .npz, .csv, .bag or a ROS2 bag folder)")

@@ -13,7 +13,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from jaxslip.model import controller, gait, hyq, kinematics, labels, simulate, terrain
+from jaxslip import robots
+from jaxslip.model import controller, gait, kinematics, labels, simulate, terrain
+
+HYQ = robots.load("hyq")
 
 
 def unbatch(tree, i=0):
@@ -24,18 +27,18 @@ def unbatch(tree, i=0):
 def _jitted_policy():
     @jax.jit
     def policy(params, ctrl_state, qpos, qvel, bias, contact, t):
-        robot = controller.RobotState(
+        truth = controller.RobotState(
             qpos[:3], qpos[3:7], qvel[:3], qvel[3:6], qpos[7:], qvel[6:], bias[6:], contact
         )
-        ref = gait.gait_reference(params.gait, t)
+        ref = gait.gait_reference(HYQ, params.gait, t)
         ctrl_state, cmd = controller.control(
-            params.ctrl, ctrl_state, robot, ref, params.gait.base_height_m
+            HYQ, params.ctrl, ctrl_state, truth, ref, params.gait.base_height_m
         )
-        rot = controller.quat_to_mat(robot.base_quat_w)
-        feet_w = robot.base_pos_w + kinematics.foot_positions(robot.q) @ rot.T
+        rot = controller.quat_to_mat(truth.base_quat_w)
+        feet_w = truth.base_pos_w + kinematics.foot_positions(HYQ, truth.q) @ rot.T
         mu = terrain.friction_at(params.terrain, feet_w[:, :2])
         vel_w = labels.contact_point_velocities_w(
-            robot.base_quat_w, robot.base_vel_w, robot.base_angvel_b, robot.q, robot.qd
+            HYQ, truth.base_quat_w, truth.base_vel_w, truth.base_angvel_b, truth.q, truth.qd
         )
         return ctrl_state, cmd.tau, mu, vel_w
 
@@ -44,7 +47,7 @@ def _jitted_policy():
 
 def foot_normal_forces(model, data):
     """(4,) normal force of each foot's contacts with anything, from mj_contactForce."""
-    foot_ids = [model.geom(g).id for g in hyq.FOOT_GEOMS]
+    foot_ids = [model.geom(g).id for g in HYQ.foot_geoms]
     out = np.zeros(4)
     force = np.zeros(6)
     for i in range(data.ncon):
@@ -73,14 +76,14 @@ def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None, 
       dict of per-step arrays: qpos, tau, contact_force_n, foot_vel_w, foot_mu,
       foot_pos_w (foot sphere centres before the step).
     """
-    model = hyq.hyq_model() if model is None else model
+    model = HYQ.mj_model() if model is None else model
     data = mujoco.MjData(model)
-    data.qpos[:] = np.asarray(simulate.initial_qpos(params.init_xy_w, params.init_yaw))
+    data.qpos[:] = np.asarray(simulate.initial_qpos(HYQ, params.init_xy_w, params.init_yaw))
     mujoco.mj_forward(model, data)
     policy = _jitted_policy()
-    foot_ids = [model.geom(g).id for g in hyq.FOOT_GEOMS]
+    foot_ids = [model.geom(g).id for g in HYQ.foot_geoms]
     trunk = model.body("trunk").id
-    ctrl_state = controller.init_state(jnp.asarray(hyq.Q_NOMINAL, jnp.float32))
+    ctrl_state = controller.init_state(jnp.asarray(HYQ.q_nominal, jnp.float32))
     contact = np.ones(4, bool)
     names = ("qpos", "tau", "contact_force_n", "foot_vel_w", "foot_mu", "foot_pos_w")
     rec = {k: [] for k in names}
@@ -107,7 +110,7 @@ def closed_loop(params, n_steps, model=None, set_foot_friction=True, push=None, 
             on_step(k, data, mu)
         mujoco.mj_step(model, data)
         normal = foot_normal_forces(model, data)
-        contact = normal > labels.F_CONTACT_MIN_N
+        contact = normal > HYQ.defaults.label_contact_min_n
         rec["tau"].append(np.asarray(tau))
         rec["contact_force_n"].append(normal)
         rec["foot_vel_w"].append(np.asarray(vel_w))
@@ -121,10 +124,10 @@ def tiled_model(ground_mu, ice_tiles, extent=4.0, tile=0.25):
     Tiles are ``tile`` m squares centred on a grid from -extent to extent; the
     foot geoms get friction 0.01 so MuJoCo's max-mixing picks the tile's.
     """
-    spec = mujoco.MjSpec.from_string(hyq.MJCF_PATH.read_text())
+    spec = mujoco.MjSpec.from_string(HYQ.mjcf)
     ground = spec.geom("ground")
     ground.delete() if hasattr(ground, "delete") else spec.delete(ground)
-    for leg in hyq.FOOT_GEOMS:
+    for leg in HYQ.foot_geoms:
         g = spec.geom(leg)
         g.priority = 0
         g.friction = [0.01, 0.005, 0.0001]

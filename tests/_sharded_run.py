@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from _tune_data import write_dataset  # noqa: E402
 
-from jaxslip import cli, files, generate, sharding  # noqa: E402
+from jaxslip import cli, files, generate, robots, sharding  # noqa: E402
 from jaxslip.detect import core, runtime, thesis  # noqa: E402
 from jaxslip.model import scenarios, simulate  # noqa: E402
 from jaxslip.tune import dataset, loss, sweep, tuner  # noqa: E402
@@ -42,14 +42,15 @@ def simulate_two(out: pathlib.Path) -> dict:
     manifest = generate.generate_dataset(out / "sim", **SIM, devices=2)
     # rollouts 0, 1, 2 with the dataset's params (computed chunk by chunk), padded
     # to 4 inside simulate_batch: device 1 runs rollout 2 and a copy of rollout 0
-    kw = (SIM["scenario"], SIM["seed"])
+    hyq = robots.load("hyq")
+    kw = (hyq, SIM["scenario"], SIM["seed"])
     p01 = scenarios.rollout_params(*kw, np.array([0, 1]), SIM["seconds"])
     p2 = scenarios.rollout_params(*kw, np.array([2, 2]), SIM["seconds"])
     prm = jax.tree.map(lambda a, b: jnp.concatenate([a, b[:1]]), p01, p2)
     keys = scenarios.sim_keys(SIM["seed"], np.array([0, 1, 2]))
     n_steps = int(round(SIM["seconds"] * 1000))
     rec = simulate.simulate_batch(
-        simulate.make_model(), prm, keys, n_steps, SIM["chunk_steps"], devices=2,
+        hyq, simulate.make_model(hyq), prm, keys, n_steps, SIM["chunk_steps"], devices=2,
         fields=generate.record_fields("default"),  # what the dataset holds
     )  # fmt: skip
     np.savez(out / "sim_batch.npz", **rec)

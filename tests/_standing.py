@@ -22,7 +22,9 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from jaxslip.model import hyq
+from jaxslip import robots
+
+HYQ = robots.load("hyq")
 
 KP = 300.0
 KD = 8.0
@@ -41,32 +43,32 @@ def _feet_b(model: mujoco.MjModel, data: mujoco.MjData, q: np.ndarray) -> np.nda
     data.qpos[3] = 1.0
     data.qpos[7:] = q
     mujoco.mj_kinematics(model, data)
-    return np.array([data.site(s).xpos for s in hyq.FOOT_SITES])
+    return np.array([data.site(s).xpos for s in HYQ.foot_sites])
 
 
 def leg_ik(foot_b: np.ndarray, q0: np.ndarray, iters: int = 30) -> np.ndarray:
     """Joint angles (12,) that put the feet at foot_b (4, 3) in B (Newton on MuJoCo's FK)."""
-    model = hyq.hyq_model()
+    model = HYQ.mj_model()
     data = mujoco.MjData(model)
     jacp = np.zeros((3, model.nv))
     q = np.array(q0, dtype=np.float64)
     for _ in range(iters):
         err = foot_b - _feet_b(model, data, q)
         mujoco.mj_comPos(model, data)
-        for i, site in enumerate(hyq.FOOT_SITES):
+        for i, site in enumerate(HYQ.foot_sites):
             mujoco.mj_jacSite(model, data, jacp, None, model.site(site).id)
             leg = slice(3 * i, 3 * i + 3)
             q[leg] += np.linalg.solve(jacp[:, 6:][:, leg], err[i])
     assert np.abs(foot_b - _feet_b(model, data, q)).max() < 1e-9
-    lo, hi = hyq.joint_limits()
+    lo, hi = (HYQ.joint_lower, HYQ.joint_upper)
     assert np.all(q > lo) and np.all(q < hi), "IK target outside joint limits"
     return q
 
 
 def foot_forces(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
     """Per-foot contact force from the ground on the foot, in W [N], and normal force [N]."""
-    ground = model.geom(hyq.GROUND_GEOM).id
-    feet = [model.geom(g).id for g in hyq.FOOT_GEOMS]
+    ground = model.geom(HYQ.ground_geom).id
+    feet = [model.geom(g).id for g in HYQ.foot_geoms]
     force_w = np.zeros((4, 3))
     normal = np.zeros(4)
     f6 = np.zeros(6)
@@ -92,7 +94,7 @@ def _stance_forces(model, data, load: np.ndarray) -> np.ndarray:
     """Weighted min-norm foot forces (4, 3) in W: total weight, zero moment about the COM."""
     mass = model.body_subtreemass[0]
     com = data.subtree_com[0]
-    feet = np.array([data.site(s).xpos for s in hyq.FOOT_SITES])
+    feet = np.array([data.site(s).xpos for s in HYQ.foot_sites])
     a = np.zeros((6, 12))
     for i in range(4):
         r = feet[i] - com
@@ -120,10 +122,10 @@ def rollout(
     constraint (qfrc_constraint, the contact forces at the contact points);
     base_acc (6,) trunk qacc (linear [m/s^2] in W, angular [rad/s^2] in B).
     """
-    model = hyq.hyq_model()
+    model = HYQ.mj_model()
     data = mujoco.MjData(model)
-    data.qpos[2] = hyq.nominal_base_height()
-    data.qpos[7:] = hyq.Q_NOMINAL
+    data.qpos[2] = HYQ.nominal_height_m
+    data.qpos[7:] = HYQ.q_nominal
     mujoco.mj_forward(model, data)
     n = int(round(duration_s / model.opt.timestep))
     jacp = np.zeros((3, model.nv))
@@ -136,7 +138,7 @@ def rollout(
         q_des, load = schedule(t)
         forces_w = _stance_forces(model, data, load)
         tau_ff = data.qfrc_bias[6:].copy()
-        for i, site in enumerate(hyq.FOOT_SITES):
+        for i, site in enumerate(HYQ.foot_sites):
             mujoco.mj_jacSite(model, data, jacp, None, model.site(site).id)
             tau_ff -= jacp[:, 6:].T @ forces_w[i]
         q, qd = data.qpos[7:].copy(), data.qvel[6:].copy()
@@ -165,14 +167,14 @@ def rollout(
 
 def nominal_feet_b() -> np.ndarray:
     """Foot positions (4, 3) in B at Q_NOMINAL [m]."""
-    model = hyq.hyq_model()
-    return _feet_b(model, mujoco.MjData(model), hyq.Q_NOMINAL)
+    model = HYQ.mj_model()
+    return _feet_b(model, mujoco.MjData(model), HYQ.q_nominal)
 
 
 def four_leg_schedule(t: float) -> tuple[np.ndarray, np.ndarray]:
     """Stand on four feet at Q_NOMINAL."""
     del t
-    return hyq.Q_NOMINAL, np.ones(4)
+    return HYQ.q_nominal, np.ones(4)
 
 
 def three_leg_schedule(
@@ -193,14 +195,14 @@ def three_leg_schedule(
     shifted = nominal_feet_b() - np.asarray(shift_b)
     lifted = shifted.copy()
     lifted[leg, 2] += lift_m
-    q_shift = leg_ik(shifted, hyq.Q_NOMINAL)
+    q_shift = leg_ik(shifted, HYQ.q_nominal)
     q_lift = leg_ik(lifted, q_shift)
 
     def schedule(t: float) -> tuple[np.ndarray, np.ndarray]:
         s = _smoothstep((t - t_shift[0]) / (t_shift[1] - t_shift[0]))
         u = _smoothstep((t - t_unload[0]) / (t_unload[1] - t_unload[0]))
         v = _smoothstep((t - t_lift[0]) / (t_lift[1] - t_lift[0]))
-        q_des = (1 - s) * hyq.Q_NOMINAL + s * ((1 - v) * q_shift + v * q_lift)
+        q_des = (1 - s) * HYQ.q_nominal + s * ((1 - v) * q_shift + v * q_lift)
         load = np.ones(4)
         load[leg] = 1.0 - u
         return q_des, load

@@ -1,9 +1,9 @@
 """Contact estimation from torques (SPEC §3) against C MuJoCo.
 
 Oracles: ``qfrc_bias`` of the fixed-trunk model (bias torques), known foot
-forces pushed through J^T (the solve), and a PD-controlled HyQ standing on four
-and on three feet in C MuJoCo (GRFs from ``mj_contactForce``, true contact).
-Run with ``-s`` to see the measured errors.
+forces pushed through J^T (the solve) — both for every shipped robot —, and a
+PD-controlled HyQ standing on four and on three feet in C MuJoCo (GRFs from
+``mj_contactForce``, true contact). Run with ``-s`` to see the measured errors.
 """
 
 import functools
@@ -15,18 +15,32 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxslip.model import contact, hyq
+from jaxslip import robots
+from jaxslip.model import contact
 
+HYQ = robots.load("hyq")
 WEIGHT_N = 86.774 * 9.81
 F_MIN_N = 50.0
 
-_bias = jax.jit(contact.leg_bias_torques)
-_estimate = jax.jit(contact.estimate_contact)
+_bias_fn = jax.jit(contact.leg_bias_torques, static_argnums=0)
+_estimate_fn = jax.jit(contact.estimate_contact, static_argnums=0)
 
 
-def _random_state(rng, n):
-    lo, hi = hyq.joint_limits()
-    q = rng.uniform(lo, hi, (n, 12))
+def _bias(*args, robot=HYQ):
+    return _bias_fn(robot, *args)
+
+
+def _estimate(*args, robot=HYQ):
+    return _estimate_fn(robot, *args)
+
+
+@pytest.fixture(scope="module", params=robots.shipped())
+def robot(request):
+    return robots.load(request.param)
+
+
+def _random_state(rng, n, robot=HYQ):
+    q = rng.uniform(robot.joint_lower, robot.joint_upper, (n, 12))
     qd = rng.normal(0.0, 5.0, (n, 12))
     g = rng.normal(size=(n, 3))
     return q, qd, g / np.linalg.norm(g, axis=-1, keepdims=True)
@@ -39,28 +53,34 @@ def _quat_to_mat(quat):
 
 
 @functools.cache
-def _fixed_trunk_model():
-    """The shipped model without the free joint: the trunk is welded, level, so B = W axes."""
-    xml = hyq._model_xml()
-    assert xml.count('<freejoint name="root" />') == 1
-    model = mujoco.MjModel.from_xml_string(xml.replace('<freejoint name="root" />', ""))
-    assert model.nq == model.nv == 12
-    return model
+def _fixed_trunk_model(robot=HYQ):
+    """The robot's model without the free joint: the trunk is welded, level, so B = W axes.
+
+    Returns the model and, per jaxslip joint, its index into qpos (= qvel) there.
+    """
+    spec = mujoco.MjSpec.from_string(robot.mjcf)
+    free = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_FREE]
+    assert len(free) == 1
+    spec.delete(free[0])
+    model = spec.compile()
+    assert model.nq == model.nv
+    index = [model.jnt_qposadr[model.joint(n).id] for n in robot.joint_names]
+    return model, np.asarray(index)
 
 
-def _site_jacobians(q):
+def _site_jacobians(q, robot=HYQ):
     """MuJoCo's foot Jacobians (n, 4, 3, 3) in B for joint angles q (n, 12)."""
-    model = _fixed_trunk_model()
+    model, index = _fixed_trunk_model(robot)
     data = mujoco.MjData(model)
-    jacp = np.zeros((3, 12))
+    jacp = np.zeros((3, model.nv))
     out = np.empty((len(q), 4, 3, 3))
     for k, qk in enumerate(q):
-        data.qpos[:] = qk
+        data.qpos[index] = qk
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        for i, site in enumerate(hyq.FOOT_SITES):
+        for i, site in enumerate(robot.foot_sites):
             mujoco.mj_jacSite(model, data, jacp, None, model.site(site).id)
-            out[k, i] = jacp[:, 3 * i : 3 * i + 3]
+            out[k, i] = jacp[:, index[3 * i : 3 * i + 3]]
     return out
 
 
@@ -72,25 +92,26 @@ def _joint_torques(jac, force):
 # --- bias torques ---------------------------------------------------------------------------
 
 
-def test_gravity_magnitude_is_models():
-    assert contact.gravity_magnitude() == pytest.approx(9.81)
-    np.testing.assert_allclose(hyq.hyq_model().opt.gravity, [0.0, 0.0, -9.81])
+def test_gravity_magnitude_is_models(robot):
+    assert robot.gravity_mps2 == pytest.approx(9.81)
+    np.testing.assert_allclose(robot.mj_model().opt.gravity, [0.0, 0.0, -9.81])
 
 
-def test_bias_torques_match_mujoco_fixed_trunk(rng):
+def test_bias_torques_match_mujoco_fixed_trunk(rng, robot):
     """h(q, qd, g_b) == qfrc_bias of the model without the free joint, any gravity direction."""
-    model = _fixed_trunk_model()
+    model, index = _fixed_trunk_model(robot)
     data = mujoco.MjData(model)
-    q, qd, g = _random_state(rng, 64)
+    q, qd, g = _random_state(rng, 64, robot)
     g[0] = (0.0, 0.0, -1.0)
     ref = np.empty((64, 12))
     for k in range(64):
         model.opt.gravity[:] = 9.81 * g[k]
-        data.qpos[:], data.qvel[:] = q[k], qd[k]
+        data.qpos[index], data.qvel[index] = q[k], qd[k]
         mujoco.mj_forward(model, data)
-        ref[k] = data.qfrc_bias
+        # joint damping and friction loss are passive forces, not part of h
+        ref[k] = data.qfrc_bias[index]
     with jax.enable_x64(True):
-        h = np.asarray(_bias(q, qd, g))
+        h = np.asarray(_bias(q, qd, g, robot=robot))
     err = np.abs(h - ref).max()
     print(f"\nbias torques vs MuJoCo (fixed trunk, float64): max |dh| = {err:.1e} Nm")
     assert h.dtype == np.float64
@@ -103,7 +124,7 @@ def test_bias_torques_match_floating_base_at_rest(rng):
     (With trunk velocity they are not: h deliberately leaves it out.) Gravity
     direction in B comes from the trunk orientation.
     """
-    model = hyq.hyq_model()
+    model = HYQ.mj_model()
     data = mujoco.MjData(model)
     q, qd, _ = _random_state(rng, 64)
     quat = rng.normal(size=(64, 4))
@@ -122,27 +143,27 @@ def test_bias_torques_match_floating_base_at_rest(rng):
 
 @jax.jit
 def _grad_of_sum(q, qd, tau):
-    return jax.grad(lambda t: contact.estimate_grf(q, qd, t).sum())(tau)
+    return jax.grad(lambda t: contact.estimate_grf(HYQ, q, qd, t).sum())(tau)
 
 
 # --- the solve --------------------------------------------------------------------------------
 
 
-def test_grf_recovers_known_foot_forces(rng):
+def test_grf_recovers_known_foot_forces(rng, robot):
     """tau = h - J^T F  =>  estimate_grf returns F (J from MuJoCo's mj_jacSite).
 
     Random poses within the limits include near-singular ones (foot near the
     HAA axis, sigma_min(J) down to ~1e-5 m/rad). gravity_b=None is level ground.
     """
-    q, qd, _ = _random_state(rng, 64)
+    q, qd, _ = _random_state(rng, 64, robot)
     level = np.tile([0.0, 0.0, -1.0], (64, 1))
     force = rng.normal(0.0, 300.0, (64, 4, 3))
-    jac = _site_jacobians(q)
+    jac = _site_jacobians(q, robot)
     regular = np.linalg.svd(jac, compute_uv=False)[..., 2] > 0.01
     assert regular.mean() > 0.9
     with jax.enable_x64(True):
-        tau = np.asarray(_bias(q, qd, level)) - _joint_torques(jac, force)
-        est, alpha = (np.asarray(x) for x in _estimate(q, qd, tau))
+        tau = np.asarray(_bias(q, qd, level, robot=robot)) - _joint_torques(jac, force)
+        est, alpha = (np.asarray(x) for x in _estimate(q, qd, tau, None, F_MIN_N, robot=robot))
     np.testing.assert_allclose(est[regular], force[regular], rtol=0, atol=1e-8)
     np.testing.assert_array_equal(alpha, np.linalg.norm(est, axis=-1) > F_MIN_N)
     np.testing.assert_array_equal(alpha[regular], np.linalg.norm(force, axis=-1)[regular] > F_MIN_N)
@@ -177,14 +198,16 @@ def test_grf_is_finite_at_a_singular_jacobian(rng):
 def test_shapes_and_broadcasting():
     q = np.zeros((2, 3, 12))
     for g in (None, np.zeros(3), np.zeros((3, 3)), np.zeros((2, 3, 3))):
-        force, alpha = jax.eval_shape(contact.estimate_contact, q, q, q, g)
+        force, alpha = jax.eval_shape(functools.partial(contact.estimate_contact, HYQ), q, q, q, g)
         assert force.shape == (2, 3, 4, 3) and alpha.shape == (2, 3, 4)
         assert force.dtype == jnp.float32 and alpha.dtype == bool
-        assert jax.eval_shape(contact.leg_bias_torques, q, q, g).shape == (2, 3, 12)
-    assert jax.eval_shape(contact.estimate_grf, q[0, 0], q[0, 0], q[0, 0]).shape == (4, 3)
-    assert jax.eval_shape(contact.estimate_grf, q[0], q[0, 0], q[0, 0]).shape == (3, 4, 3)
+        bias = functools.partial(contact.leg_bias_torques, HYQ)
+        assert jax.eval_shape(bias, q, q, g).shape == (2, 3, 12)
+    grf = functools.partial(contact.estimate_grf, HYQ)
+    assert jax.eval_shape(grf, q[0, 0], q[0, 0], q[0, 0]).shape == (4, 3)
+    assert jax.eval_shape(grf, q[0], q[0, 0], q[0, 0]).shape == (3, 4, 3)
     with jax.enable_x64(True):
-        assert jax.eval_shape(contact.estimate_grf, q, q, q).dtype == jnp.float64
+        assert jax.eval_shape(grf, q, q, q).dtype == jnp.float64
 
 
 # --- standing in C MuJoCo ---------------------------------------------------------------------
@@ -203,13 +226,13 @@ def _budget(log):
     Jacobian at the contact point, one foot radius below the foot site.
     """
     q, qd, tau, g = log["q"], log["qd"], log["tau"], log["gravity_b"]
-    h = contact.leg_bias_torques(q, qd, g)
-    force, alpha = contact.estimate_contact(q, qd, tau, g)
+    h = contact.leg_bias_torques(HYQ, q, qd, g)
+    force, alpha = contact.estimate_contact(HYQ, q, qd, tau, g, F_MIN_N)
     residual = log["inertial"] + log["bias_full"] - tau - log["passive"] - log["constraint"]
     torques = jnp.stack(
         [-(log["bias_full"] - h), -log["inertial"], log["passive"], residual, log["constraint"]]
     )
-    errors = jax.vmap(lambda a: contact.estimate_grf(q, qd, h - a, g))(torques)
+    errors = jax.vmap(lambda a: contact.estimate_grf(HYQ, q, qd, h - a, g))(torques)
     return h, force, alpha, errors, residual
 
 
@@ -347,6 +370,6 @@ def test_float32_jit_and_vmap_close_to_float64():
     near = np.abs(force_norm - F_MIN_N) < 0.05
     np.testing.assert_array_equal(alpha32[~near], log["alpha"][~near])
     # vmap of the unbatched function gives the batched result.
-    one = jax.jit(jax.vmap(jax.vmap(contact.estimate_contact)))
+    one = jax.jit(jax.vmap(jax.vmap(functools.partial(contact.estimate_contact, HYQ))))
     force_1, _ = one(*args)
     np.testing.assert_allclose(np.asarray(force_1).reshape(3000, 4, 3), force32, rtol=0, atol=1e-3)

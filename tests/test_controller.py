@@ -5,9 +5,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxslip import rotations
+from jaxslip import (
+    robots,  # noqa: E402
+    rotations,
+)
 from jaxslip.detect import focchi
-from jaxslip.model import controller, gait, hyq, kinematics
+from jaxslip.model import controller, gait, kinematics
+
+HYQ = robots.load("hyq")
 
 
 def _random_spd(rng, n_mat, n, cond=1e3):
@@ -68,11 +73,11 @@ def _wrench_reference(wrench, lever, load, mu, scale=1.0):
     return np.concatenate([f[:, :2] * scale[:, None], fz[:, None]], -1)
 
 
-@pytest.mark.parametrize("scale", [1.0, float(controller.default_params().moment_scale_per_m)])
+@pytest.mark.parametrize("scale", [1.0, float(controller.default_params(HYQ).moment_scale_per_m)])
 def test_distribute_wrench_unchanged_on_realistic_inputs(rng, scale):
-    params = controller.default_params()
+    params = controller.default_params(HYQ)
     mass, com = float(params.mass_kg), np.asarray(params.com_b)
-    feet = np.asarray(gait.nominal_footholds_b(jnp.float32(0.6)))
+    feet = np.asarray(gait.nominal_footholds_b(HYQ, jnp.float32(0.6)))
     patterns = np.array(
         [[1, 1, 1, 1], [0, 1, 1, 1], [1, 0, 1, 1], [1, 1, 0, 1], [1, 1, 1, 0], [1, 0, 0, 1],
          [0, 1, 1, 0], [0, 0, 0, 0], [1, 1, 0, 0]], float,
@@ -109,9 +114,9 @@ def test_moment_priority_on_two_diagonal_feet(pair):
     least-squares split with moment rows weighted by k puts the error into the
     force as k grows (the CoM accelerates sideways, the trunk does not roll).
     """
-    params = controller.default_params()
+    params = controller.default_params(HYQ)
     mass, com = float(params.mass_kg), np.asarray(params.com_b)
-    feet = np.asarray(gait.nominal_footholds_b(jnp.float32(0.6)))
+    feet = np.asarray(gait.nominal_footholds_b(HYQ, jnp.float32(0.6)))
     d = feet[pair[1], :2] - feet[pair[0], :2]
     normal = np.array([-d[1], d[0], 0.0]) / np.linalg.norm(d)
     lever = feet - com + 0.04 * normal  # the CoM ~4 cm off the line between the feet
@@ -138,20 +143,21 @@ def test_moment_priority_on_two_diagonal_feet(pair):
 
 
 def test_leg_kinematics_matches_the_per_leg_chain(rng):
-    lo, hi = hyq.joint_limits()
+    lo, hi = (HYQ.joint_lower, HYQ.joint_upper)
     q = rng.uniform(lo, hi, size=(20, 12))
     with jax.enable_x64(True):
-        kin = kinematics.leg_kinematics(jnp.asarray(q))
+        kin = kinematics.leg_kinematics(HYQ, jnp.asarray(q))
         for leg in range(4):
             q_leg = jnp.asarray(q[:, 3 * leg : 3 * leg + 3])
-            rots, poss = jax.vmap(kinematics.leg_link_frames, in_axes=(0, None))(q_leg, leg)
-            foot = jax.vmap(kinematics.leg_foot_position, in_axes=(0, None))(q_leg, leg)
-            jac = jax.vmap(kinematics.leg_jacobian, in_axes=(0, None))(q_leg, leg)  # autodiff
+            per_leg = {"in_axes": (None, 0, None)}
+            rots, poss = jax.vmap(kinematics.leg_link_frames, **per_leg)(HYQ, q_leg, leg)
+            foot = jax.vmap(kinematics.leg_foot_position, **per_leg)(HYQ, q_leg, leg)
+            jac = jax.vmap(kinematics.leg_jacobian, **per_leg)(HYQ, q_leg, leg)  # autodiff
             np.testing.assert_allclose(kin.link_rot[:, leg], rots, atol=1e-14)
             np.testing.assert_allclose(kin.link_pos[:, leg], poss, atol=1e-14)
             np.testing.assert_allclose(kin.foot_pos[:, leg], foot, atol=1e-14)
             np.testing.assert_allclose(kin.jac[:, leg], jac, atol=1e-14)
-    one = kinematics.leg_kinematics(jnp.asarray(q[0], jnp.float32))
+    one = kinematics.leg_kinematics(HYQ, jnp.asarray(q[0], jnp.float32))
     assert one.foot_pos.shape == (4, 3) and one.jac.shape == (4, 3, 3)
     assert one.link_rot.shape == (4, 3, 3, 3) and one.axis_b.shape == (4, 3, 3)
 

@@ -342,9 +342,11 @@ SETTLE_S = 0.5
 
 @pytest.fixture(scope="module")
 def uniform_rollouts():
+    from jaxslip import robots
     from jaxslip.model import scenarios, sensors, simulate
 
-    params = [scenarios.uniform_ground(g, s, 1.0) for g, s in (("trot", 0.3), ("crawl", 0.05))]
+    hyq = robots.load("hyq")
+    params = [scenarios.uniform_ground(hyq, g, s, 1.0) for g, s in (("trot", 0.3), ("crawl", 0.05))]
     params = jax.tree.map(lambda *x: jnp.concatenate(x), *params)
     noise = jax.vmap(lambda k: sensors.sample_noise(k, sensors.NoiseLevels()))(
         jax.random.split(jax.random.key(7), 2)
@@ -352,7 +354,7 @@ def uniform_rollouts():
     params = params._replace(noise=noise)  # realistic sensor noise and biases
     keys = scenarios.sim_keys(0, np.arange(2))
     n = int(SIM_SECONDS * 1000)
-    return simulate.simulate_batch(simulate.make_model(), params, keys, n, chunk_steps=n)
+    return simulate.simulate_batch(hyq, simulate.make_model(hyq), params, keys, n, chunk_steps=n)
 
 
 @pytest.mark.slow
@@ -364,13 +366,15 @@ def test_base_velocity_tracks_truth_on_uniform_ground(uniform_rollouts):
     about as good: the filter must stay within 20 % of it here; its 10x margin is on ice
     (test_demo, experiments/results/gpu_estimator).
     """
-    from jaxslip import rotations
+    from jaxslip import robots, rotations
     from jaxslip.model import contact as contact_model
 
+    hyq = robots.load("hyq")
     d = uniform_rollouts
     # no ice: only touchdown impacts are labelled (README: < 0.5 % of trot contact)
     assert d["valid"].all() and d["slip_label"][d["contact_true"]].mean() < 0.01
-    _, alpha = jax.jit(contact_model.estimate_contact)(d["q"], d["qd"], d["tau"], d["gravity_b"])
+    estimate_contact = jax.jit(contact_model.estimate_contact, static_argnums=0)
+    _, alpha = estimate_contact(hyq, d["q"], d["qd"], d["tau"], d["gravity_b"])
     with jax.enable_x64(True):
         keys = ("imu_gyro_b", "imu_acc_b", "gravity_b", "foot_pos_b", "foot_vel_b")
         u = estimate.inputs_from_log(d["t"], *(d[k] for k in keys), alpha, dtype=jnp.float64)

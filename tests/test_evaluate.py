@@ -5,7 +5,7 @@ import pytest
 from _tune_data import write_dataset
 
 from jaxslip import cli
-from jaxslip.model.hyq import LEGS
+from jaxslip.schema import LEGS
 from jaxslip.tune import dataset, evaluate
 
 DT = 0.001

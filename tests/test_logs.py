@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 from _detect_data import synthetic_log
 
-from jaxslip import logs
+from jaxslip import logs, robots
 from jaxslip.errors import InputError
-from jaxslip.model import hyq
+
+HYQ = robots.load("hyq")
 
 N = 60
 
@@ -17,7 +18,7 @@ def foot_log():
 
 
 def joint_log(rng, with_contact=False):
-    q = hyq.Q_NOMINAL + rng.normal(0, 0.05, (N, 12))
+    q = HYQ.q_nominal + rng.normal(0, 0.05, (N, 12))
     out = {
         "t": np.arange(N) * 1e-3,
         "q": q,
@@ -46,15 +47,17 @@ def test_npz_joint_level_uses_kinematics_and_estimates_contact(tmp_path, rng):
 
     raw = joint_log(rng)
     np.savez(tmp_path / "j.npz", **raw)
-    got = logs.read_log(tmp_path / "j.npz", contact_f_min=30.0)
+    notes = []
+    got = logs.read_log(tmp_path / "j.npz", contact_f_min=30.0, notes=notes)
     with jax.enable_x64(True):
-        pos = jax.jit(kinematics.foot_positions)(raw["q"])
+        pos = jax.jit(kinematics.foot_positions, static_argnums=0)(HYQ, raw["q"])
         np.testing.assert_allclose(got["foot_pos_b"], pos, rtol=1e-12)
-        vel = jax.jit(kinematics.foot_velocities)(raw["q_des"], raw["qd_des"])
+        vel = jax.jit(kinematics.foot_velocities, static_argnums=0)(
+            HYQ, raw["q_des"], raw["qd_des"]
+        )
         np.testing.assert_allclose(got["foot_vel_des_b"], vel, rtol=1e-12, atol=1e-12)
-        _, estimate = logs._jitted()  # the reader's compiled copy of contact.estimate_contact
-        force, alpha = estimate(raw["q"], raw["qd"], raw["tau"], None, f_min=30.0)
-    assert logs._jitted()[1].__wrapped__ is contact.estimate_contact
+        force, alpha = contact.estimate_contact(HYQ, raw["q"], raw["qd"], raw["tau"], None, 30.0)
+    assert any("estimated from the joint torques" in n for n in notes)
     np.testing.assert_array_equal(got["contact"], alpha)
     np.testing.assert_allclose(got["grf_b"], force, rtol=1e-9, atol=1e-9)
     assert got["contact"].any() and not got["contact"].all()
@@ -70,26 +73,23 @@ def _bad_cases(foot_log, rng):
     no_contact = {k: v for k, v in foot_log.items() if k != "contact"}
     return {
         "missing t": ({k: v for k, v in foot_log.items() if k != "t"}, "t"),
-        "missing foot key": (
-            {k: v for k, v in foot_log.items() if k != "foot_vel_b"},
-            "foot_vel_b",
-        ),
         "wrong shape": ({**foot_log, "foot_pos_b": foot_log["foot_pos_b"][:, :3]}, "foot_pos_b"),
         "nan": ({**foot_log, "foot_vel_b": nan}, "foot_vel_b"),
         "inf": ({**foot_log, "foot_pos_b": inf}, "foot_pos_b"),
         "t not increasing": ({**foot_log, "t": t_back}, "t"),
         "t 2-d": ({**foot_log, "t": foot_log["t"][:, None]}, "t"),
         "contact not boolean": ({**foot_log, "contact": foot_log["contact"] * 2}, "contact"),
-        "no contact, no tau": (no_contact, "q"),
         "strings": ({**foot_log, "contact": np.array(["a"] * N)}, "contact"),
-        "joint level incomplete": ({"t": foot_log["t"], "q": np.zeros((N, 12))}, "qd"),
+        "robot not a name": ({**foot_log, "robot": np.zeros(3)}, "robot"),
+        "no contact, bad tau": ({**no_contact, "q": np.zeros((N, 12)), "qd": np.zeros((N, 12)),
+                                 "tau": np.zeros((N, 11))}, "tau"),  # fmt: skip
     }
 
 
 @pytest.mark.parametrize(
     "case",
-    ["missing t", "missing foot key", "wrong shape", "nan", "inf", "t not increasing", "t 2-d"]
-    + ["contact not boolean", "no contact, no tau", "strings", "joint level incomplete"],
+    ["missing t", "wrong shape", "nan", "inf", "t not increasing", "t 2-d"]
+    + ["contact not boolean", "strings", "robot not a name", "no contact, bad tau"],
 )
 def test_npz_bad_inputs(tmp_path, foot_log, rng, case):
     raw, field = _bad_cases(foot_log, rng)[case]
@@ -98,6 +98,33 @@ def test_npz_bad_inputs(tmp_path, foot_log, rng, case):
     with pytest.raises(InputError) as err:
         logs.read_log(path)
     assert err.value.source == str(path) and err.value.field == field
+
+
+@pytest.mark.parametrize(
+    "drop, key",
+    [(("foot_vel_b",), "foot_vel_b"), (("contact",), "contact"), (("foot_pos_des_b",),
+                                                                   "foot_pos_des_b")],
+)
+def test_a_log_delivers_what_it_has_and_the_detector_names_what_it_lacks(
+    tmp_path, foot_log, drop, key
+):
+    """Inputs by need (issue 20): reading never asks for what no detector reads."""
+    from jaxslip.detect import core, registry
+
+    path = tmp_path / "partial.npz"
+    np.savez(path, **{k: v for k, v in foot_log.items() if k not in drop})
+    got = logs.read_log(path)
+    assert key not in got
+    with pytest.raises(InputError) as err:
+        core.check_inputs(registry.get("thesis"), got, str(path))
+    assert err.value.field == key and "thesis" in err.value.problem
+
+
+def test_joint_angles_alone_give_foot_positions(tmp_path, rng):
+    raw = joint_log(rng)
+    np.savez(tmp_path / "q.npz", t=raw["t"], q=raw["q"])
+    got = logs.read_log(tmp_path / "q.npz")
+    assert "foot_pos_b" in got and "foot_vel_b" not in got and "contact" not in got
 
 
 @pytest.mark.parametrize("content", [b"", b"not a zip at all", b"PK\x03\x04broken"])
@@ -172,12 +199,14 @@ def test_csv_bad_inputs(tmp_path, foot_log):
 
 
 def write_bag(
-    path, raw, ros1=False, topics=("/joint_states", "/joint_states_des"), shuffle=None, imu=None
-):
-    """Writes raw's joint arrays as two sensor_msgs/JointState topics with rosbags.
+    path, raw, ros1=False, topics=("/joint_states", "/joint_states_des"), shuffle=None, imu=None,
+    names=None, desired=True,
+):  # fmt: skip
+    """Writes raw's joint arrays as sensor_msgs/JointState topics with rosbags.
 
     ``imu``: optional (topic, gyro (T, 3), acc (T, 3), quat_wxyz (T, 4)) written as
-    sensor_msgs/Imu at the same stamps.
+    sensor_msgs/Imu at the same stamps; ``names``: the joint names (default HyQ's);
+    ``desired``: also write the desired joint states (the second topic).
     """
     from rosbags.typesys import Stores, get_typestore
 
@@ -190,7 +219,8 @@ def write_bag(
             "builtin_interfaces/msg/Time",
         )
     )
-    names = [n for n in hyq.JOINT_NAMES]
+    names = list(HYQ.joint_names) if names is None else list(names)
+    topics = topics if desired else topics[:1]
     order = np.arange(12) if shuffle is None else shuffle
     if ros1:
         from rosbags.rosbag1 import Writer
@@ -211,7 +241,7 @@ def write_bag(
             sec = int(t // 1)
             hdr = header(stamp=stamp(sec=sec + 100, nanosec=int(round((t - sec) * 1e9))),
                          frame_id="", **({"seq": k} if ros1 else {}))  # fmt: skip
-            fields = [("q", "qd", "tau"), ("q_des", "qd_des", None)]
+            fields = [("q", "qd", "tau"), ("q_des", "qd_des", None)][: len(conns)]
             for conn, (p, v, e) in zip(conns, fields, strict=True):
                 msg = js(
                     header=hdr,
@@ -269,3 +299,44 @@ def test_rosbag_imu_topic(tmp_path, rng):
     # without the topic: no IMU keys, and a detector that needs them names the missing key
     plain = logs.read_log(path)
     assert "imu_gyro_b" not in plain and plain["contact"].shape == (N, 4)
+
+
+def test_rosbag_without_desired_states_serves_the_estimator(tmp_path, rng):
+    """/joint_states + /imu only (what many robots publish): no q_des, yet every sample kept."""
+    from jaxslip.detect import core, registry
+
+    raw = joint_log(rng)
+    gyro, acc = rng.normal(size=(N, 3)), rng.normal(size=(N, 3)) + [0.0, 0.0, 9.81]
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (N, 1))
+    path = write_bag(tmp_path / "plain", raw, imu=("/imu", gyro, acc, quat), desired=False)
+    notes = []
+    got = logs.read_log(path, notes=notes)
+    assert len(got["t"]) == N and "q_des" not in got and "foot_pos_des_b" not in got
+    assert any("/joint_states_des" in n for n in notes)
+    core.check_inputs(registry.get("estimator"), got, str(path))  # has all it needs
+    with pytest.raises(InputError, match="foot_pos_des_b"):
+        core.check_inputs(registry.get("thesis"), got, str(path))
+
+
+def test_gravity_from_the_accelerometer_without_an_attitude(tmp_path, rng):
+    raw = joint_log(rng)
+    roll = 0.2
+    g_b = np.array([0.0, -np.sin(roll), -np.cos(roll)])
+    acc = -9.81 * g_b + rng.normal(0.0, 0.05, (N, 3))  # standing still, tilted
+    notes = []
+    got = logs.normalize_log({**raw, "imu_acc_b": acc}, "log", notes=notes)
+    assert any("accelerometer" in n for n in notes)
+    np.testing.assert_allclose(got["gravity_b"][-1], g_b, atol=0.02)
+    np.testing.assert_allclose(np.linalg.norm(got["gravity_b"], axis=-1), 1.0, atol=1e-12)
+
+
+def test_rosbag_joint_names_through_the_robot_map(tmp_path, rng):
+    """A Unitree bag (FR_hip_joint, ...) reads with Go1's map and is refused with HyQ's."""
+    go1 = robots.load("go1")
+    raw = joint_log(rng)
+    names = list(go1.joint_names)
+    path = write_bag(tmp_path / "go1", raw, names=names, desired=False)
+    got = logs.read_log(path, robot=go1)
+    np.testing.assert_array_equal(got["q"], raw["q"])
+    with pytest.raises(InputError, match="lf_haa_joint"):
+        logs.read_log(path, robot=HYQ)

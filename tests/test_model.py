@@ -8,19 +8,22 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxslip.model import hyq
+from jaxslip import robots
 
 URDF = Path(__file__).parents[1] / "tools" / "hyq_no_sensors.urdf"
 
 
+HYQ = robots.load("hyq")
+
+
 @pytest.fixture(scope="module")
 def model():
-    return hyq.hyq_model()
+    return HYQ.mj_model()
 
 
 def test_names_and_counts(model):
     assert model.nu == 12 and model.njnt == 13
-    for name in hyq.JOINT_NAMES:
+    for name in HYQ.joint_names:
         assert model.joint(name).type == mujoco.mjtJoint.mjJNT_HINGE
     for leg in ("lf", "rf", "lh", "rh"):
         site = model.site(f"{leg}_foot")
@@ -31,9 +34,10 @@ def test_names_and_counts(model):
     np.testing.assert_allclose(model.actuator_ctrlrange, [[-150.0, 150.0]] * 12)
     assert model.opt.timestep == pytest.approx(0.001)
     assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-    # actuator i drives joint i of JOINT_NAMES
-    for i, name in enumerate(hyq.JOINT_NAMES):
+    # actuator i drives joint i of joint_names
+    for i, name in enumerate(HYQ.joint_names):
         assert model.actuator_trnid[i, 0] == model.joint(name).id
+    assert HYQ.actuator_index == tuple(range(12)) and HYQ.qpos_index == tuple(range(7, 19))
 
 
 def test_only_feet_collide_with_ground(model):
@@ -104,13 +108,15 @@ def test_mjx_put_model_has_no_warnings(model):
         mjx.put_model(model)
 
 
-def test_nominal_stance_touches_ground():
-    h = hyq.nominal_base_height()
-    assert 0.55 < h < 0.65
-    model = hyq.hyq_model()
+@pytest.mark.parametrize("name", robots.shipped())
+def test_nominal_stance_touches_ground(name):
+    robot = robots.load(name)
+    h = robot.nominal_height_m
+    assert 0.2 < h < 0.65
+    model = robot.mj_model()
     data = mujoco.MjData(model)
     data.qpos[2] = h
-    data.qpos[7:] = hyq.Q_NOMINAL
+    data.qpos[list(robot.qpos_index)] = robot.q_nominal
     mujoco.mj_forward(model, data)
-    for site in hyq.FOOT_SITES:
-        assert data.site(site).xpos[2] == pytest.approx(hyq.FOOT_RADIUS_M, abs=1e-9)
+    for site in robot.foot_sites:
+        assert data.site(site).xpos[2] == pytest.approx(robot.foot_radius_m, abs=1e-9)

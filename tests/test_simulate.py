@@ -11,11 +11,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxslip import cli, generate
+from jaxslip import (
+    cli,
+    generate,
+    robots,  # noqa: E402
+)
 from jaxslip import data as dataset
 from jaxslip.errors import InputError
-from jaxslip.model import controller, gait, hyq, scenarios, sensors, simulate, terrain
+from jaxslip.model import controller, gait, scenarios, sensors, simulate, terrain
 from jaxslip.model._mjx import mjx
+
+HYQ = robots.load("hyq")
 
 BATCH = 4
 CHUNK = 250
@@ -30,15 +36,15 @@ def _stack(*params):
 
 @pytest.fixture(scope="module")
 def mx():
-    return simulate.make_model()
+    return simulate.make_model(HYQ)
 
 
 @pytest.fixture(scope="module")
 def batch_run(mx):
     """Four rollouts: crawl-one, trot-multi, trot on uniform ground, and a collapse."""
-    crawl_one = _csim.unbatch(scenarios.rollout_params("crawl-one", 0, np.array([0])))
-    trot_multi = _csim.unbatch(scenarios.rollout_params("trot-multi", 0, np.array([0])))
-    trot_flat = _csim.unbatch(scenarios.uniform_ground("trot", 0.3, 0.9))
+    crawl_one = _csim.unbatch(scenarios.rollout_params(HYQ, "crawl-one", 0, np.array([0])))
+    trot_multi = _csim.unbatch(scenarios.rollout_params(HYQ, "trot-multi", 0, np.array([0])))
+    trot_flat = _csim.unbatch(scenarios.uniform_ground(HYQ, "trot", 0.3, 0.9))
     limp = trot_flat._replace(
         ctrl=trot_flat.ctrl._replace(
             kp_joint=jnp.float32(0.0),
@@ -54,7 +60,7 @@ def batch_run(mx):
     )
     params = _stack(crawl_one, trot_multi, trot_flat, limp)
     keys = scenarios.sim_keys(0, np.arange(BATCH))
-    out = simulate.simulate_batch(mx, params, keys, N_STEPS, chunk_steps=CHUNK)
+    out = simulate.simulate_batch(HYQ, mx, params, keys, N_STEPS, chunk_steps=CHUNK)
     return params, out
 
 
@@ -75,7 +81,7 @@ def test_walks_and_collapse_is_marked_invalid(batch_run):
     # trot at 0.3 m/s after 0.5 s standing and a 1 s ramp: >= 80 % of 1.35 m
     assert out["base_pos_w"][2, -1, 0] > 0.8 * 0.3 * (SECONDS - 0.5 - 0.5)
     # the collapsed robot's trunk sinks (only the feet collide)
-    assert out["base_pos_w"][3, -1, 2] < simulate.FALL_HEIGHT_M
+    assert out["base_pos_w"][3, -1, 2] < HYQ.defaults.fall_height_m
 
 
 def test_crawl_one_slips_on_lf_only(batch_run):
@@ -113,9 +119,9 @@ def test_every_matrix_product_of_a_chunk_is_full_float32(mx):
 
     JAX's default lets Ampere/Hopper GPUs use TF32 there (``simulate.MATMUL_PRECISION``).
     """
-    params = _csim.unbatch(scenarios.uniform_ground("trot", 0.3, 0.9))
-    state = simulate.init(mx, params, scenarios.sim_keys(0, np.arange(1))[0])
-    lowered = jax.jit(simulate.run_chunk, static_argnums=3).lower(mx, params, state, 2)
+    params = _csim.unbatch(scenarios.uniform_ground(HYQ, "trot", 0.3, 0.9))
+    state = simulate.init(HYQ, mx, params, scenarios.sim_keys(0, np.arange(1))[0])
+    lowered = jax.jit(simulate.run_chunk, static_argnums=(0, 4)).lower(HYQ, mx, params, state, 2)
     dots = [line for line in lowered.as_text().splitlines() if "dot_general" in line]
     assert len(dots) > 10
     assert all("precision = [HIGHEST, HIGHEST]" in line for line in dots)
@@ -123,9 +129,9 @@ def test_every_matrix_product_of_a_chunk_is_full_float32(mx):
 
 def _standing_contact(mx):
     """MJX's contacts (jitted ``mjx.forward``, one compile for both uses) of the standing robot."""
-    model = hyq.hyq_model()
+    model = HYQ.mj_model()
     d = mujoco.MjData(model)
-    d.qpos[:] = np.asarray(simulate.initial_qpos(jnp.zeros(2), jnp.float32(0.0)))
+    d.qpos[:] = np.asarray(simulate.initial_qpos(HYQ, jnp.zeros(2), jnp.float32(0.0)))
     mujoco.mj_forward(model, d)
     return _FORWARD(mx, mjx.put_data(model, d))._impl.contact
 
@@ -136,15 +142,15 @@ _FORWARD = jax.jit(mjx.forward)  # eager, mjx.forward took 57 s on the 2-core CP
 def test_contact_slots_map_to_feet(mx):
     """The foot -> MJX contact-slot map used by the simulator matches a real step."""
     geom = np.asarray(_standing_contact(mx).geom)
-    ids = simulate._ids()
-    ground = hyq.hyq_model().geom("ground").id
+    ids = simulate._ids(HYQ)
+    ground = HYQ.mj_model().geom("ground").id
     for leg in range(4):
         assert set(geom[ids.contact_of_foot[leg]]) == {ground, ids.foot_geoms[leg]}
 
 
 def test_friction_is_the_patch_mu(mx):
     """A foot on a patch gets the patch's mu in the solver's contact (priority)."""
-    ids = simulate._ids()
+    ids = simulate._ids(HYQ)
     mus = jnp.array([0.08, 1.1, 0.6, 0.03])
     mx2 = mx.replace(geom_friction=mx.geom_friction.at[ids.foot_geoms, 0].set(mus))
     con = _standing_contact(mx2)
@@ -159,7 +165,7 @@ def test_friction_is_the_patch_mu(mx):
 
 def test_imu_readings_equal_mujoco_sensors():
     """The rollout skips MuJoCo's sensor stage; its readings from the state are the sensors'."""
-    model = hyq.hyq_model()
+    model = HYQ.mj_model()
     d = mujoco.MjData(model)
     rng = np.random.default_rng(0)
     site = model.site("imu")
@@ -168,7 +174,8 @@ def test_imu_readings_equal_mujoco_sensors():
     gyro_adr, acc_adr = model.sensor("imu_gyro").adr[0], model.sensor("imu_acc").adr[0]
     tau_adr = model.sensor("lf_haa_torque").adr[0]
     for _ in range(20):
-        d.qpos[:] = np.asarray(simulate.initial_qpos(jnp.zeros(2), jnp.float32(rng.uniform(-3, 3))))
+        yaw = jnp.float32(rng.uniform(-3, 3))
+        d.qpos[:] = np.asarray(simulate.initial_qpos(HYQ, jnp.zeros(2), yaw))
         d.qpos[3:7] += rng.normal(scale=0.05, size=4)
         d.qpos[3:7] /= np.linalg.norm(d.qpos[3:7])
         d.qpos[7:] += rng.normal(scale=0.1, size=12)
@@ -177,26 +184,27 @@ def test_imu_readings_equal_mujoco_sensors():
         mujoco.mj_forward(model, d)
         assert d.ncon > 0
         gyro, acc = simulate.imu_readings(
+            HYQ,
             jnp.asarray(d.qpos[3:7]), jnp.asarray(d.qvel[3:6]), jnp.asarray(d.qacc[:3])
         )
         np.testing.assert_allclose(gyro, d.sensordata[gyro_adr : gyro_adr + 3], atol=1e-5)
         np.testing.assert_allclose(acc, d.sensordata[acc_adr : acc_adr + 3], atol=1e-4)
         np.testing.assert_allclose(d.actuator_force, d.sensordata[tau_adr : tau_adr + 12])
-    mx = simulate.make_model(model)
+    mx = simulate.make_model(HYQ, model)
     assert mx.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
     assert not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR  # left as it was
 
 
 def test_mjx_matches_c_mujoco_first_100ms(mx):
     """Same initial state and torques: MJX (float32) and C MuJoCo agree for 100 ms."""
-    params = scenarios.uniform_ground("trot", 0.3, 0.9, n=BATCH)
+    params = scenarios.uniform_ground(HYQ, "trot", 0.3, 0.9, n=BATCH)
     keys = scenarios.sim_keys(1, np.arange(BATCH))
     n = 2 * CHUNK  # 0.5 s; compare the first 100 ms
-    out = simulate.simulate_batch(mx, params, keys, n, chunk_steps=CHUNK)
-    model = hyq.hyq_model()
+    out = simulate.simulate_batch(HYQ, mx, params, keys, n, chunk_steps=CHUNK)
+    model = HYQ.mj_model()
     d = mujoco.MjData(model)
-    d.qpos[:] = np.asarray(simulate.initial_qpos(jnp.zeros(2), jnp.float32(0.0)))
-    feet = [model.geom(g).id for g in hyq.FOOT_GEOMS]
+    d.qpos[:] = np.asarray(simulate.initial_qpos(HYQ, jnp.zeros(2), jnp.float32(0.0)))
+    feet = [model.geom(g).id for g in HYQ.foot_geoms]
     errs = []
     for k in range(100):
         model.geom_friction[feet, 0] = out["foot_mu"][0, k]
@@ -234,13 +242,13 @@ def test_foot_friction_equals_real_tiled_patches():
     forces and foot motion agree between the simulator's mechanism (plane, foot
     friction from the patch map) and a model whose ground is tiled boxes.
     """
-    lf = np.asarray(gait._nominal_feet_b())[0]
+    lf = np.asarray(gait.nominal_feet_b(HYQ))[0]
     i, j = _csim.tile_index(lf[0], lf[1])
     lo = (-4.0 + i * 0.25, -4.0 + j * 0.25)
     t = terrain.with_patches(1.0, [(lo, (lo[0] + 0.25, lo[1] + 0.25), 0.08)])
     params = simulate.RolloutParams(
-        gait=gait.default_params("crawl", 0.0),
-        ctrl=controller.default_params(),
+        gait=gait.default_params(HYQ, "crawl", 0.0),
+        ctrl=controller.default_params(HYQ),
         terrain=t,
         noise=sensors.ideal(),
         init_xy_w=jnp.zeros(2, jnp.float32),
@@ -284,9 +292,9 @@ def test_dataset_same_seed_same_arrays_and_resume(tmp_path, mx):
     expected = sorted(generate.RECORD_DEFAULT + ("t", "valid", "rollout_index", "gait"))
     assert sorted(first) == expected == a["keys"]
     assert a["config"]["record"] == list(generate.record_fields("default"))
-    assert a["config"]["physics"]["iterations"] == hyq.hyq_model().opt.iterations
+    assert a["config"]["physics"]["iterations"] == HYQ.mj_model().opt.iterations
     # the gait of each rollout is recorded, not guessed
-    params = scenarios.rollout_params("random", 3, np.arange(5), seconds=0.5)
+    params = scenarios.rollout_params(HYQ, "random", 3, np.arange(5), seconds=0.5)
     gaits = np.where(np.asarray(params.gait.gait) == gait.TROT, "trot", "crawl")
     assert first["gait"].dtype == np.dtype("<U5")
     np.testing.assert_array_equal(first["gait"], gaits)
@@ -334,7 +342,7 @@ def test_validity_without_base_pos_w(batch_run, mx):
     params, out = batch_run
     keys = scenarios.sim_keys(0, np.arange(BATCH))
     few = simulate.simulate_batch(
-        mx, params, keys, N_STEPS, chunk_steps=CHUNK, fields=generate.RECORD_DEFAULT
+        HYQ, mx, params, keys, N_STEPS, chunk_steps=CHUNK, fields=generate.RECORD_DEFAULT
     )
     assert "base_pos_w" not in few
     np.testing.assert_array_equal(few["valid"], out["valid"])

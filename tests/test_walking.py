@@ -11,6 +11,8 @@ crawl, false slip labels); ``benchmarks/bench_walking.py`` measures the same
 on 1024 rollouts per gait.
 """
 
+import functools
+
 import _csim
 import jax
 import jax.numpy as jnp
@@ -18,20 +20,23 @@ import mujoco
 import numpy as np
 import pytest
 
-from jaxslip.model import controller, gait, hyq, labels, scenarios, simulate
+from jaxslip import robots  # noqa: E402
+from jaxslip.model import controller, gait, labels, scenarios, simulate
+
+HYQ = robots.load("hyq")
 
 DT = 1e-3
 
 
 def _plan(params, seconds, t0=0.0):
     t = jnp.arange(int(seconds / DT), dtype=jnp.float32) * DT + t0
-    return jax.jit(jax.vmap(gait.gait_reference, in_axes=(None, 0)))(params, t)
+    return jax.jit(jax.vmap(lambda tt: gait.gait_reference(HYQ, params, tt)))(t)
 
 
 PARAMS = [
-    gait.default_params("trot", 0.45, yaw_rate=0.08, vel_cmd_b=np.array([0.45, -0.04])),
-    gait.default_params("trot", 0.1, period_s=0.6, duty=0.7),
-    gait.default_params("crawl", 0.04, yaw_rate=-0.01),
+    gait.default_params(HYQ, "trot", 0.45, yaw_rate=0.08, vel_cmd_b=np.array([0.45, -0.04])),
+    gait.default_params(HYQ, "trot", 0.1, period_s=0.6, duty=0.7),
+    gait.default_params(HYQ, "crawl", 0.04, yaw_rate=-0.01),
 ]
 
 
@@ -41,7 +46,7 @@ def test_swing_feet_fixed_in_world_while_lifting_and_landing(params):
     # planned W velocity of a foot: its velocity in H plus the planned trunk
     # motion at the foot (v + omega x p, p the nominal foothold), also during
     # the speed ramp
-    p = gait.nominal_footholds_b(params.base_height_m)
+    p = gait.nominal_footholds_b(HYQ, params.base_height_m)
     trunk = ref.base_vel_des_b[:, None, :] + ref.yaw_rate_des[:, None, None] * jnp.stack(
         [-p[:, 1], p[:, 0]], -1
     )
@@ -58,18 +63,19 @@ def test_swing_feet_fixed_in_world_while_lifting_and_landing(params):
 def test_touchdown_at_ground_level_with_small_downward_speed(params):
     ref = _plan(params, 9.0)
     stance = np.asarray(ref.stance)
-    ground_z = float(gait.nominal_footholds_b(params.base_height_m)[0, 2])
+    ground_z = float(gait.nominal_footholds_b(HYQ, params.base_height_m)[0, 2])
     z = np.asarray(ref.foot_pos_des_b[..., 2]) - ground_z
     vz = np.asarray(ref.foot_vel_des_b[..., 2])
     touchdown = np.argwhere(stance[1:] & ~stance[:-1])  # (k, leg): k swing, k + 1 stance
     assert len(touchdown) >= 4
     for k, leg in touchdown:
         assert abs(z[k + 1, leg]) < 2e-3
-        assert -1.2 * gait.TOUCHDOWN_SPEED < vz[k + 2, leg] < -0.8 * gait.TOUCHDOWN_SPEED
+        v_td = HYQ.defaults.touchdown_speed_mps
+        assert -1.2 * v_td < vz[k + 2, leg] < -0.8 * v_td
         # pressed STANCE_DEPTH_M into the ground once the press is over
-        after = k + 1 + int(gait.PRESS_S / DT) + 5
+        after = k + 1 + int(gait.press_s(HYQ) / DT) + 5
         if after < len(z) and stance[after, leg]:
-            assert abs(z[after, leg] + gait.STANCE_DEPTH_M) < 1e-4
+            assert abs(z[after, leg] + HYQ.defaults.stance_depth_m) < 1e-4
     # swing feet clear the ground by the step height
     assert z[~stance].max() == pytest.approx(float(params.step_height_m), abs=2e-3)
 
@@ -91,31 +97,33 @@ def test_plan_is_continuous(params):
 
 
 def test_leg_inertia_matches_mujoco_mass_matrix(rng):
-    model = hyq.hyq_model()
+    model = HYQ.mj_model()
     data = mujoco.MjData(model)
     data.qpos[2] = 0.6
     data.qpos[3] = 1.0
     full = np.zeros((model.nv, model.nv))
     for _ in range(3):
-        q = hyq.Q_NOMINAL + rng.uniform(-0.4, 0.4, 12)
+        q = HYQ.q_nominal + rng.uniform(-0.4, 0.4, 12)
         data.qpos[7:] = q
         mujoco.mj_forward(model, data)
         mujoco.mj_fullM(model, data, full)
         ref = np.stack([full[6 + 3 * i : 9 + 3 * i, 6 + 3 * i : 9 + 3 * i] for i in range(4)])
-        got = np.asarray(controller.leg_inertia(jnp.asarray(q, jnp.float32)))
+        got = np.asarray(controller.leg_inertia(HYQ, jnp.asarray(q, jnp.float32)))
         np.testing.assert_allclose(got, ref, atol=1e-5)
 
 
 def test_control_is_jittable_vmappable_float32():
     n = 3
     params = jax.tree.map(
-        lambda x: jnp.broadcast_to(x, (n,) + x.shape), controller.default_params()
+        lambda x: jnp.broadcast_to(x, (n,) + x.shape), controller.default_params(HYQ)
     )
-    gp = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), gait.default_params("trot"))
-    q = jnp.tile(jnp.asarray(hyq.Q_NOMINAL, jnp.float32), (n, 1))
+    gp = jax.tree.map(
+        lambda x: jnp.broadcast_to(x, (n,) + x.shape), gait.default_params(HYQ, "trot")
+    )
+    q = jnp.tile(jnp.asarray(HYQ.q_nominal, jnp.float32), (n, 1))
     state = jax.vmap(controller.init_state)(q)
     robot = controller.RobotState(
-        base_pos_w=jnp.tile(jnp.array([0.0, 0.0, hyq.nominal_base_height()]), (n, 1)),
+        base_pos_w=jnp.tile(jnp.array([0.0, 0.0, HYQ.nominal_height_m]), (n, 1)),
         base_quat_w=jnp.tile(jnp.array([1.0, 0.0, 0.0, 0.0]), (n, 1)),
         base_vel_w=jnp.zeros((n, 3)),
         base_angvel_b=jnp.zeros((n, 3)),
@@ -127,8 +135,9 @@ def test_control_is_jittable_vmappable_float32():
 
     @jax.jit
     def step(params, state, robot, gp, t):
-        ref = jax.vmap(gait.gait_reference, in_axes=(0, None))(gp, t)
-        return jax.vmap(controller.control)(params, state, robot, ref, gp.base_height_m)
+        ref = jax.vmap(lambda g: gait.gait_reference(HYQ, g, t))(gp)
+        control = functools.partial(controller.control, HYQ)
+        return jax.vmap(control)(params, state, robot, ref, gp.base_height_m)
 
     for t in (0.0, 0.9, 1.3):
         state, cmd = step(params, state, robot, gp, jnp.float32(t))
@@ -136,18 +145,20 @@ def test_control_is_jittable_vmappable_float32():
         assert leaf.dtype == jnp.float32
         assert np.all(np.isfinite(np.asarray(leaf)))
     assert cmd.tau.shape == (n, 12)
-    assert np.abs(np.asarray(cmd.tau)).max() <= hyq.TORQUE_LIMIT_NM
+    assert np.abs(np.asarray(cmd.tau)).max() <= 150.0
 
 
 def test_trot_on_uniform_ground_has_clean_touchdowns():
     """C MuJoCo closed loop, trot 0.4 m/s on mu 0.8: upright, few slip labels."""
-    params = _csim.unbatch(scenarios.uniform_ground("trot", 0.4, 0.8))
+    params = _csim.unbatch(scenarios.uniform_ground(HYQ, "trot", 0.4, 0.8))
     n = 3000
     out = _csim.closed_loop(params, n)
     height = out["qpos"][:, 2]
     assert height.min() > 0.55
     assert out["qpos"][-1, 0] > 0.7 * 0.4 * (n * DT - gait.STAND_S - 0.5 * gait.RAMP_S)
-    contact, slip = labels.slip_labels(out["contact_force_n"], out["foot_vel_w"])
+    contact, slip = labels.slip_labels(
+        out["contact_force_n"], out["foot_vel_w"], HYQ.defaults.label_contact_min_n
+    )
     contact, slip = np.asarray(contact)[1000:], np.asarray(slip)[1000:]
     assert np.all(contact.mean(0) > 0.4)
     # before the swing/touchdown rework: 1-4 % per leg
@@ -168,7 +179,7 @@ def _support_margin_m(feet_xy, com_xy):
 
 # corners of the `random` crawl ranges: slowest and fastest sway, shortest slot
 CRAWL_CORNERS = [
-    gait.default_params("crawl", v, period_s=p, crawl_sway_m=a)
+    gait.default_params(HYQ, "crawl", v, period_s=p, crawl_sway_m=a)
     for v, p, a in ((0.01, 2.0, 0.04), (0.04, 1.5, 0.055), (0.04, 2.0, 0.04), (0.01, 1.5, 0.055))
 ]
 
@@ -180,7 +191,7 @@ def test_crawl_plan_is_quasi_static(params):
     ref = _plan(params, 14.0)
     stance = np.asarray(ref.stance)
     feet = np.asarray(ref.foot_pos_des_b[..., :2])
-    com = gait._nominal_com_b()
+    com = HYQ.com_nominal_b[:2]
     t = np.arange(len(stance)) * DT
     worst = np.inf
     for k in np.where(stance.sum(1) == 3)[0][::10]:
@@ -201,21 +212,23 @@ WALK_BATCH, WALK_CHUNK, WALK_SECONDS, WALK_SKIP = 4, 250, 6.0, 2000
 WALK_GAITS = [
     # the trot corner with the longest two-foot phases, turning and sidestepping
     gait.default_params(
-        "trot", 0.5, period_s=0.8, duty=0.6, yaw_rate=0.1, vel_cmd_b=np.array([0.5, 0.05])
+        HYQ, "trot", 0.5, period_s=0.8, duty=0.6, yaw_rate=0.1, vel_cmd_b=np.array([0.5, 0.05])
     ),
-    gait.default_params("trot", 0.1, period_s=0.6, duty=0.7),
-    gait.default_params("crawl", 0.04, period_s=1.5, crawl_sway_m=0.055),  # fastest crawl
-    gait.default_params("crawl", 0.01, period_s=2.0, crawl_sway_m=0.04, yaw_rate=-0.01),
+    gait.default_params(HYQ, "trot", 0.1, period_s=0.6, duty=0.7),
+    gait.default_params(HYQ, "crawl", 0.04, period_s=1.5, crawl_sway_m=0.055),  # fastest crawl
+    gait.default_params(HYQ, "crawl", 0.01, period_s=2.0, crawl_sway_m=0.04, yaw_rate=-0.01),
 ]
 
 
 @pytest.fixture(scope="module")
 def walk_run():
-    base = _csim.unbatch(scenarios.uniform_ground("trot", 0.3, 0.8))
+    base = _csim.unbatch(scenarios.uniform_ground(HYQ, "trot", 0.3, 0.8))
     params = jax.tree.map(lambda *x: jnp.stack(x), *(base._replace(gait=g) for g in WALK_GAITS))
     keys = scenarios.sim_keys(0, np.arange(WALK_BATCH))
     n = int(WALK_SECONDS / DT)
-    return simulate.simulate_batch(simulate.make_model(), params, keys, n, chunk_steps=WALK_CHUNK)
+    return simulate.simulate_batch(
+        HYQ, simulate.make_model(HYQ), params, keys, n, chunk_steps=WALK_CHUNK
+    )
 
 
 def _roll_pitch_deg(quat_w):

@@ -1,4 +1,4 @@
-"""Build jaxslip/model/hyq.xml from HyQ's URDF (../shared/reference/hyq_no_sensors.urdf).
+"""Build jaxslip/robots/hyq/hyq.xml from HyQ's URDF (../shared/reference/hyq_no_sensors.urdf).
 
 MuJoCo's own URDF importer reads the kinematic and inertial numbers (masses,
 inertias, joint origins, axes, limits, damping), so none is retyped by hand.
@@ -210,7 +210,7 @@ def main():
     parser.add_argument(
         "--out",
         type=pathlib.Path,
-        default=pathlib.Path(__file__).parents[1] / "jaxslip/model/hyq.xml",
+        default=pathlib.Path(__file__).parents[1] / "jaxslip/robots/hyq/hyq.xml",
     )
     args = parser.parse_args()
     xml = build(args.urdf)

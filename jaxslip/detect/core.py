@@ -57,7 +57,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslip.errors import InputError
-from jaxslip.model.hyq import NUM_LEGS
+from jaxslip.schema import NUM_LEGS
 
 # ----------------------------------------------------------------------------- rules
 
@@ -333,11 +333,27 @@ def params_from_json(det: Detector, obj: Any, source: str, prefix: str = "params
 # ---------------------------------------------------------------------- running
 
 
+#: How a log can provide a key it lacks (for the message of ``check_inputs``).
+_HOW = {
+    "contact": "give contact_*, or q, qd and tau to estimate it from the joint torques",
+    "foot_pos_b": "give it, or the measured joint angles q",
+    "foot_vel_b": "give it, or the measured joints q and qd",
+    "foot_pos_des_b": "give it, or the desired joint angles q_des",
+    "foot_vel_des_b": "give it, or the desired joints q_des and qd_des",
+    "gravity_b": "give it, the attitude base_quat_w, or the accelerometer imu_acc_b",
+}
+
+
 def check_inputs(det: Detector, log: Mapping[str, Any], source: str) -> None:
-    """Raises ``InputError`` naming the first input ``det`` needs that ``log`` lacks."""
+    """Raises ``InputError`` naming the first input ``det`` needs that ``log`` lacks.
+
+    Only what the detector reads is required (``det.inputs``, besides ``t`` and
+    ``contact``): a log of measured joints and IMU alone serves the estimator.
+    """
     for key in ("t", "contact", *det.inputs):
         if key not in log:
-            raise InputError(source, key, f"missing (detector {det.name!r} needs it)")
+            how = f"; {_HOW[key]}" if key in _HOW else ""
+            raise InputError(source, key, f"missing (detector {det.name!r} needs it{how})")
 
 
 def log_of(det: Detector, log: Mapping[str, Any]) -> dict[str, Any]:

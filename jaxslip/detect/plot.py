@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from jaxslip.model.hyq import LEGS
+from jaxslip.schema import LEGS
 
 
 def _stripes(ax, t, mask, color, alpha, label=None):

@@ -2,9 +2,12 @@
 
 * ``load_config`` / ``validate_config`` / ``save_config``: the SPEC §12 JSON
   config (schema 2: ``detector``, its ``params``, ``contact_f_min``,
-  ``provenance``). A schema-1 file (SPEC §10) still loads, as the thesis
-  detector. Every field is checked (presence, type, range, 4 values per leg);
-  unknown fields, detectors and schema versions are rejected. Problems raise
+  ``provenance`` and, since SPEC §13, ``robot``: the robot's name, digest,
+  joint names and kinematic chain, so that joint-level logs are turned into
+  foot level and contact is estimated from torques without MuJoCo). A
+  schema-1 file (SPEC §10) still loads, as the thesis detector. Every field
+  is checked (presence, type, range, 4 values per leg); unknown fields,
+  detectors and schema versions are rejected. Problems raise
   ``InputError`` naming the file and field. Configs are written as schema 2.
 * ``detect_log``: the hard detector over a whole log in float64, as jit-
   compiled kernels run over chunks of ``CHUNK`` samples with the detector's
@@ -31,12 +34,13 @@ import numpy as np
 from jaxslip import files
 from jaxslip.detect import core, registry, thesis
 from jaxslip.errors import InputError
-from jaxslip.model.hyq import NUM_LEGS
+from jaxslip.robots import robot as robot_mod
+from jaxslip.schema import NUM_LEGS
 
 SCHEMA_VERSION = 2
 SCHEMA_VERSIONS = (1, 2)
 CALIBRATIONS = ("config", "log")
-_FIELDS = ("schema_version", "detector", "params", "contact_f_min", "provenance")
+_FIELDS = ("schema_version", "detector", "params", "contact_f_min", "provenance", "robot")
 _FIELDS_V1 = ("schema_version", *(p.name for p in thesis.FIELDS), "contact_f_min", "provenance")
 
 
@@ -49,12 +53,16 @@ class Config:
       params: that detector's parameter pytree (float64 numpy values).
       contact_f_min: GRF threshold [N] when contact is estimated from torques, > 0.
       provenance: free-form record (data, seed, metrics, versions).
+      robot: the robot it was tuned for (a runtime ``jaxslip.robots.Robot``: name,
+        digest, joint names, chain); None for a config written before robots
+        were recorded (then the caller chooses the robot).
     """
 
     detector: str
     params: Any
     contact_f_min: float
     provenance: dict = field(default_factory=dict)
+    robot: Any = None
 
     @property
     def det(self) -> core.Detector:
@@ -63,19 +71,26 @@ class Config:
 
     def to_json(self) -> dict[str, Any]:
         """The config as the SPEC §12 JSON object (schema version 2)."""
-        return {
+        obj = {
             "schema_version": SCHEMA_VERSION,
             "detector": self.detector,
             "params": core.as_floats(self.det, self.params),
             "contact_f_min": self.contact_f_min,
             "provenance": self.provenance,
         }
+        if self.robot is not None:
+            obj["robot"] = self.robot.to_config()
+        return obj
 
 
 def make_config(
-    det: core.Detector, params, contact_f_min: float, provenance: dict | None = None
+    det: core.Detector,
+    params,
+    contact_f_min: float,
+    provenance: dict | None = None,
+    robot=None,
 ) -> Config:
-    """A validated ``Config`` of ``det`` with ``params`` (arrays or floats).
+    """A validated ``Config`` of ``det`` with ``params`` (arrays or floats), for ``robot``.
 
     Raises:
       InputError: a value the runtime would not accept (e.g. a calibrated
@@ -88,6 +103,8 @@ def make_config(
         "contact_f_min": float(contact_f_min),
         "provenance": provenance or {},
     }
+    if robot is not None:
+        obj["robot"] = robot.to_config()
     return validate_config(obj, f"{det.name} config")
 
 
@@ -145,7 +162,8 @@ def validate_config(obj: Any, source: str = "config") -> Config:
     if "params" not in obj:
         raise InputError(source, "params", "missing")
     params = core.params_from_json(det, obj["params"], source)
-    return Config(det.name, params, *_common(obj, source))
+    robot = robot_mod.from_config(obj["robot"], source) if "robot" in obj else None
+    return Config(det.name, params, *_common(obj, source), robot)
 
 
 def load_config(path: str | os.PathLike) -> Config:
@@ -202,6 +220,36 @@ def _detect_chunk(det: core.Detector, log, params, carry):
 @jax.jit(static_argnums=0)
 def _calibrate(det: core.Detector, signals, params):
     return det.calibrate(signals, params)
+
+
+def check_robot(config: Config, log: Mapping[str, Any], source: str, allow: bool = False) -> None:
+    """Refuses a log recorded on another robot than the config's (SPEC §13).
+
+    A log names its robot in ``robot`` (NPZ logs written by jaxslip do); ROS bags
+    are matched by their joint names when read (``jaxslip.logs.joint_order``).
+
+    Raises:
+      InputError: the names differ and ``allow`` is False.
+    """
+    if allow or config.robot is None or "robot" not in log:
+        return
+    name = str(np.asarray(log["robot"]))
+    if name != config.robot.name:
+        raise InputError(source, "robot", f"the log is of robot {name!r}, the config is tuned "
+                         f"for {config.robot.name!r} (--allow-robot-mismatch runs it anyway)")
+
+
+def check_dataset_robot(config: Config, robot, source: str, allow: bool = False) -> None:
+    """Refuses a dataset of another robot than the config's (name and digest, SPEC §13).
+
+    Raises:
+      InputError: they differ and ``allow`` is False.
+    """
+    if allow or config.robot is None or config.robot == robot:
+        return
+    raise InputError(source, "robot", f"the dataset is of robot {robot.name!r} (digest "
+                     f"{robot.digest}), the config is tuned for {config.robot.name!r} (digest "
+                     f"{config.robot.digest}); --allow-robot-mismatch runs it anyway")
 
 
 def check_log(det: core.Detector, log: Mapping[str, Any], source: str) -> int:
@@ -375,7 +423,9 @@ __all__ = [
     "CHUNK",
     "Config",
     "StreamingDetector",
+    "check_dataset_robot",
     "check_log",
+    "check_robot",
     "detect_log",
     "load_config",
     "make_config",

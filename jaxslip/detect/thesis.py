@@ -21,7 +21,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxslip import logs
+from jaxslip import schema
 from jaxslip.detect import core, signals
 
 M_MIN = 1e-3  # smallest margin the tuner reaches [m/s]
@@ -226,7 +226,7 @@ DETECTOR = core.Detector(
     doc="the thesis detector: ΔV̄ > ε_v ∧ ΔP > ε_p in stance (Sec. 4.2, SPEC §4)",
     params_type=Params,
     fields=FIELDS,
-    inputs=logs.FOOT_KEYS,
+    inputs=schema.FOOT_KEYS,
     signals=signals_fn,
     flags=flags_fn,
     calibrate=calibrate_fn,

@@ -17,14 +17,11 @@ All functions are pure, jit- and vmap-able, and accept any leading batch
 shape. Constants are cast to the dtype of ``q``.
 """
 
-import functools
-
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from jaxslip.model import hyq
-from jaxslip.model.kinematics import LegChain, leg_chain, solve3
+from jaxslip.model.kinematics import solve3
+from jaxslip.robots.robot import Chain, Robot
 
 __all__ = ["estimate_contact", "estimate_grf", "leg_bias_torques"]
 
@@ -36,15 +33,9 @@ GRAVITY_DIRECTION_LEVEL = (0.0, 0.0, -1.0)
 _RCOND = 1e-3
 
 
-@functools.cache
-def gravity_magnitude() -> float:
-    """Returns ||g|| [m/s^2] from the shipped model's ``opt.gravity``."""
-    return float(np.linalg.norm(hyq.hyq_model().opt.gravity))
-
-
-def _chain(dtype) -> LegChain:
-    """leg_chain() as arrays of dtype, legs on the leading axis."""
-    return LegChain(*(jnp.asarray(x, dtype) for x in leg_chain()))
+def _chain(robot: Robot, dtype) -> Chain:
+    """The robot's chain as arrays of dtype, legs on the leading axis."""
+    return Chain(*(jnp.asarray(x, dtype) for x in robot.chain))
 
 
 def _rotation(axis: jax.Array, angle: jax.Array) -> jax.Array:
@@ -56,7 +47,7 @@ def _rotation(axis: jax.Array, angle: jax.Array) -> jax.Array:
 
 
 def _leg_terms(
-    q_leg: jax.Array, qd_leg: jax.Array, gravity_b: jax.Array, leg: LegChain
+    q_leg: jax.Array, qd_leg: jax.Array, gravity_b: jax.Array, leg: Chain
 ) -> tuple[jax.Array, jax.Array]:
     """Bias torques and foot Jacobian of one leg, trunk fixed, zero qdd.
 
@@ -67,7 +58,7 @@ def _leg_terms(
       q_leg: (3,) joint angles HAA, HFE, KFE [rad].
       qd_leg: (3,) joint velocities [rad/s].
       gravity_b: (3,) gravitational acceleration in B [m/s^2].
-      leg: one leg's slice of ``leg_chain()`` (no leading leg axis).
+      leg: one leg's slice of ``robot.chain`` (no leading leg axis).
 
     Returns:
       (h (3,) [Nm], J (3, 3) [m/rad]): the torques that hold the leg at zero
@@ -112,7 +103,7 @@ def _leg_terms(
     return jnp.stack(tau), jnp.stack(jac_cols, axis=-1)
 
 
-def _prepare(q, qd, gravity_b):
+def _prepare(robot: Robot, q, qd, gravity_b):
     """Casts inputs to q's dtype, broadcasts them and flattens the batch."""
     q = jnp.asarray(q)
     if not jnp.issubdtype(q.dtype, jnp.floating):
@@ -120,7 +111,7 @@ def _prepare(q, qd, gravity_b):
     qd = jnp.asarray(qd, q.dtype)
     if gravity_b is None:
         gravity_b = GRAVITY_DIRECTION_LEVEL
-    g = jnp.asarray(gravity_b, q.dtype) * jnp.asarray(gravity_magnitude(), q.dtype)
+    g = jnp.asarray(gravity_b, q.dtype) * jnp.asarray(robot.gravity_mps2, q.dtype)
     batch = jnp.broadcast_shapes(q.shape[:-1], qd.shape[:-1], g.shape[:-1])
     q = jnp.broadcast_to(q, batch + (12,)).reshape(-1, 4, 3)
     qd = jnp.broadcast_to(qd, batch + (12,)).reshape(-1, 4, 3)
@@ -128,34 +119,37 @@ def _prepare(q, qd, gravity_b):
     return q, qd, g, batch
 
 
-def _all_leg_terms(q, qd, g):
+def _all_leg_terms(robot: Robot, q, qd, g):
     """(N, 4, 3) h and (N, 4, 3, 3) J for flat inputs q, qd (N, 4, 3), g (N, 3)."""
     per_leg = jax.vmap(_leg_terms, in_axes=(0, 0, None, 0))
-    return jax.vmap(per_leg, in_axes=(0, 0, 0, None))(q, qd, g, _chain(q.dtype))
+    return jax.vmap(per_leg, in_axes=(0, 0, 0, None))(q, qd, g, _chain(robot, q.dtype))
 
 
-def leg_bias_torques(q: jax.Array, qd: jax.Array, gravity_b: jax.Array | None = None) -> jax.Array:
+def leg_bias_torques(
+    robot: Robot, q: jax.Array, qd: jax.Array, gravity_b: jax.Array | None = None
+) -> jax.Array:
     """Legs' gravity, Coriolis and centrifugal joint torques h(q, qd).
 
     The torques that hold every leg at zero joint acceleration with the trunk
     fixed in an inertial frame and gravity along ``gravity_b``, computed by a
-    recursive Newton-Euler pass over each leg's 3-link chain (``leg_chain()``,
+    recursive Newton-Euler pass over each leg's 3-link chain (``robot.chain``,
     i.e. the MJCF's masses, COMs and inertias). This is h_i of thesis
     eq. 4.2.7; it equals C MuJoCo's ``qfrc_bias`` of the fixed-trunk model
     (joint damping is a passive force, not part of h).
 
     Args:
+      robot: the robot (static).
       q: (..., 12) joint angles [rad], legs LF, RF, LH, RH x HAA, HFE, KFE.
       qd: (..., 12) joint velocities [rad/s].
       gravity_b: (..., 3) unit gravity direction in B (broadcast against the
         batch); None means level ground, (0, 0, -1). Scaled by ||g|| of the
-        model's ``opt.gravity`` (9.81 m/s^2).
+        robot's model (``robot.gravity_mps2``).
 
     Returns:
       (..., 12) h [Nm], same order as q; dtype of q.
     """
-    q, qd, g, batch = _prepare(q, qd, gravity_b)
-    bias, _ = _all_leg_terms(q, qd, g)
+    q, qd, g, batch = _prepare(robot, q, qd, gravity_b)
+    bias, _ = _all_leg_terms(robot, q, qd, g)
     return bias.reshape(batch + (12,))
 
 
@@ -175,7 +169,7 @@ def _solve_grf(jac: jax.Array, residual: jax.Array) -> jax.Array:
 
 
 def estimate_grf(
-    q: jax.Array, qd: jax.Array, tau: jax.Array, gravity_b: jax.Array | None = None
+    robot: Robot, q: jax.Array, qd: jax.Array, tau: jax.Array, gravity_b: jax.Array | None = None
 ) -> jax.Array:
     """Ground reaction forces on the feet estimated from joint torques.
 
@@ -187,13 +181,14 @@ def estimate_grf(
     folded up to trunk height: within the joint limits, never in stance), where
     the force along one direction produces no torque and cannot be observed.
     Where |det J_i| < 1e-3 ||J_i||_F^3 (sigma_min(J_i) below ~1 mm/rad; 0.21 at
-    Q_NOMINAL) the damped least squares
+    HyQ's nominal pose) the damped least squares
     F_i = -(J_i J_i^T + lambda^2 I)^{-1} J_i (tau_i - h_i),
     lambda^2 = sqrt(eps) ||J_i||_F^2, is returned instead: finite, the
     observable components kept, ~no force along the unobservable direction.
     Values and gradients stay finite everywhere.
 
     Args:
+      robot: the robot (static).
       q: (..., 12) joint angles [rad], legs LF, RF, LH, RH x HAA, HFE, KFE.
       qd: (..., 12) joint velocities [rad/s].
       tau: (..., 12) measured joint torques [Nm].
@@ -208,36 +203,41 @@ def estimate_grf(
     if gravity_b is not None:
         batch = jnp.broadcast_shapes(batch, jnp.shape(gravity_b)[:-1])
     q = jnp.broadcast_to(q, batch + (12,))  # so that every input has the full batch
-    q, qd, g, _ = _prepare(q, qd, gravity_b)
+    q, qd, g, _ = _prepare(robot, q, qd, gravity_b)
     tau = jnp.broadcast_to(tau.astype(q.dtype), batch + (12,)).reshape(-1, 4, 3)
-    bias, jac = _all_leg_terms(q, qd, g)
+    bias, jac = _all_leg_terms(robot, q, qd, g)
     force = jax.vmap(jax.vmap(_solve_grf))(jac, tau - bias)
     return force.reshape(batch + (4, 3))
 
 
 def estimate_contact(
+    robot: Robot,
     q: jax.Array,
     qd: jax.Array,
     tau: jax.Array,
     gravity_b: jax.Array | None = None,
-    f_min: float = 50.0,
+    f_min: float | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """Estimated GRFs and contact status from joint torques.
 
     Thesis eq. 4.2.7-4.2.8: alpha_i = ||F_i|| > F_min.
 
     Args:
+      robot: the robot (static).
       q: (..., 12) joint angles [rad], legs LF, RF, LH, RH x HAA, HFE, KFE.
       qd: (..., 12) joint velocities [rad/s].
       tau: (..., 12) measured joint torques [Nm].
       gravity_b: (..., 3) unit gravity direction in B; None means level
         ground, (0, 0, -1).
-      f_min: contact force threshold F_min [N] (config ``contact_f_min``).
+      f_min: contact force threshold F_min [N] (config ``contact_f_min``); None:
+        the robot's default (``robot.defaults.contact_f_min_n``, from its weight).
 
     Returns:
       (force_b, contact): force_b (..., 4, 3) estimated ground reaction force
       on each foot in B [N] (``estimate_grf``); contact (..., 4) bool, alpha_i.
     """
-    force_b = estimate_grf(q, qd, tau, gravity_b)
+    if f_min is None:
+        f_min = robot.defaults.contact_f_min_n
+    force_b = estimate_grf(robot, q, qd, tau, gravity_b)
     contact = jnp.linalg.norm(force_b, axis=-1) > f_min
     return force_b, contact

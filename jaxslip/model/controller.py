@@ -10,8 +10,10 @@ tau = -J^T F. Where the wrench cannot be met (a trot's two diagonal feet make
 no moment about the line between them) the moments come first
 (``distribute_wrench``'s moment weight): the trunk stays level and the CoM
 sways over the support line instead. The legs' own gravity and Coriolis
-torques (``qfrc_bias``) are compensated. Loaded stance legs are compliant
-(joint Kp 30 / Kd 4), so that a foot that cannot take its force slides.
+torques (``qfrc_bias``) are compensated, and so is the joints' viscous damping
+(the model's, a share ``joint_damping_ff`` of it: heavy-damped light legs such
+as Go1's otherwise lag their targets and land moving). Loaded stance legs are compliant
+(HyQ: joint Kp 30 / Kd 4), so that a foot that cannot take its force slides.
 The controller sees the simulator's true state (a real robot has a state
 estimator); the slip detector sees only the noisy sensors.
 
@@ -35,7 +37,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslip import rotations
-from jaxslip.model import gait, hyq, kinematics
+from jaxslip.model import gait, kinematics
+from jaxslip.robots.robot import Robot
 
 
 class RobotState(NamedTuple):
@@ -94,7 +97,7 @@ class ControllerState(NamedTuple):
         keeps a lifting or descending swing foot fixed in W although the trunk
         does not move exactly as planned, plus the foothold feedback [m].
       vel_err_h: (2,) trunk velocity error (true - desired) in H, low-passed
-        over FOOTHOLD_FILTER_S, for the foothold feedback [m/s].
+        over ``ControllerParams.foothold_filter_s``, for the foothold feedback [m/s].
     """
 
     q_des: jax.Array
@@ -106,7 +109,7 @@ class ControllerState(NamedTuple):
 class Command(NamedTuple):
     """Controller output for one step."""
 
-    tau: jax.Array  # (12,) joint torques, clipped to +-150 Nm [Nm]
+    tau: jax.Array  # (12,) joint torques, clipped to the motors' limits [Nm]
     q_des: jax.Array  # (12,) joint targets [rad]
     qd_des: jax.Array  # (12,) joint velocity targets [rad/s]
     foot_pos_des_b: jax.Array  # (4, 3) desired feet in B [m]
@@ -121,50 +124,49 @@ QDD_MAX = 400.0
 RELEASE_S = 0.02
 OFFSET_DECAY_STANCE_S = 0.06
 OFFSET_DECAY_SWING_S = 0.03
-# Raibert-style foothold feedback: a swing foot lands k (v - v_des) further
-# along, k = sqrt(h / g) for h = 0.6 m (the capture-point gain, as in IIT's
-# Quadruped-PyMPC foothold reference), bounded by FOOTHOLD_MAX_M; v - v_des is
-# low-passed over FOOTHOLD_FILTER_S, about half a trot cycle, so that the
-# trunk's sway within a step (which the diagonal support makes, and which
-# averages out) does not move the footholds, only a lasting error [s], [m], [s].
-FOOTHOLD_GAIN_S = 0.25
-FOOTHOLD_MAX_M = 0.08
-FOOTHOLD_FILTER_S = 0.3
+# Raibert-style foothold feedback (``control``): a swing foot lands k (v - v_des)
+# further along, k = sqrt(h / g) for the nominal height h (the capture-point
+# gain, as in IIT's Quadruped-PyMPC foothold reference; the robot's
+# ``foothold_gain_s``), bounded by its ``foothold_max_m``; v - v_des is low-passed
+# over ``foothold_filter_s``, about half a trot cycle, so that the trunk's sway
+# within a step (which the diagonal support makes, and which averages out) does
+# not move the footholds, only a lasting error.
 
 
-def default_params() -> ControllerParams:
-    """Gains that walk HyQ in crawl and trot.
+def default_params(robot: Robot) -> ControllerParams:
+    """The robot's controller gains (``robot.defaults``), as float32 arrays.
 
-    Joint PD Kp 300 / Kd 8 in swing; a loaded stance leg is compliant (Kp 30 /
-    Kd 4) and the trunk controller's forces carry the robot, so that a foot
-    on ice that cannot take its force slides away from its target, as on
-    HyQ under RCF. ``experiments/stance_gains.py`` measured the choice: with
-    stiff stance legs the signals of the thesis detector do not separate
-    slipping from gripping feet at all (AUC of ΔV̄ 0.51). Moment weight 10 /m
-    in the force distribution: the trot's |roll| 99th percentile 0.3 deg
-    (3.1 deg with 1 /m), at the price of more falls on very slippery ice
-    (BENCHMARKS.md, "Walking quality").
+    Natural-frequency gains from the robot's mass, inertia and leg length
+    (``jaxslip.robots.derive_defaults``), or its spec's overrides. HyQ's: joint
+    PD Kp 300 / Kd 8 in swing; a loaded stance leg is compliant (Kp 30 / Kd 4)
+    and the trunk controller's forces carry the robot, so that a foot on ice
+    that cannot take its force slides away from its target, as on HyQ under
+    RCF. ``experiments/stance_gains.py`` measured the choice: with stiff stance
+    legs the signals of the thesis detector do not separate slipping from
+    gripping feet at all (AUC of ΔV̄ 0.51). Moment weight 10 /m in the force
+    distribution: the trot's |roll| 99th percentile 0.3 deg (3.1 deg with
+    1 /m), at the price of more falls on very slippery ice (BENCHMARKS.md,
+    "Walking quality").
     """
-    model = hyq.hyq_model()
-    mass = float(model.body_mass.sum())
-    com = gait._nominal_com_b()
+    d = robot.defaults
+    com = robot.com_nominal_b
     f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
     return ControllerParams(
-        kp_joint=f32(300.0),
-        kd_joint=f32(8.0),
-        kp_joint_stance=f32(30.0),
-        kd_joint_stance=f32(4.0),
-        kp_height=f32(4000.0),
-        kd_height=f32(400.0),
-        kd_vel_xy=f32(2000.0),
-        kp_attitude=f32(1500.0),
-        kd_angvel=f32(150.0),
-        mu_assumed=f32(0.5),
-        moment_scale_per_m=f32(10.0),
-        foothold_gain_s=f32(FOOTHOLD_GAIN_S),
-        foothold_filter_s=f32(FOOTHOLD_FILTER_S),
-        mass_kg=f32(mass),
-        com_b=f32([com[0], com[1], -0.046]),
+        kp_joint=f32(d.kp_joint),
+        kd_joint=f32(d.kd_joint),
+        kp_joint_stance=f32(d.kp_joint_stance),
+        kd_joint_stance=f32(d.kd_joint_stance),
+        kp_height=f32(d.kp_height),
+        kd_height=f32(d.kd_height),
+        kd_vel_xy=f32(d.kd_vel_xy),
+        kp_attitude=f32(d.kp_attitude),
+        kd_angvel=f32(d.kd_angvel),
+        mu_assumed=f32(d.mu_assumed),
+        moment_scale_per_m=f32(d.moment_scale_per_m),
+        foothold_gain_s=f32(d.foothold_gain_s),
+        foothold_filter_s=f32(d.foothold_filter_s),
+        mass_kg=f32(robot.mass_kg),
+        com_b=f32([com[0], com[1], d.com_z_b_m]),
     )
 
 
@@ -176,7 +178,9 @@ def init_state(q: jax.Array) -> ControllerState:
     )
 
 
-def leg_inertia(q: jax.Array, kin: kinematics.LegKinematics | None = None) -> jax.Array:
+def leg_inertia(
+    robot: Robot, q: jax.Array, kin: kinematics.LegKinematics | None = None
+) -> jax.Array:
     """Joint-space inertia of each leg with the trunk held fixed, (..., 4, 3, 3) [kg m^2].
 
     The legs' diagonal blocks of the whole-body mass matrix:
@@ -185,11 +189,12 @@ def leg_inertia(q: jax.Array, kin: kinematics.LegKinematics | None = None) -> ja
     joints j <= k that move link k).
 
     Args:
+      robot: the robot (static).
       q: (..., 12) joint angles [rad].
-      kin: ``kinematics.leg_kinematics(q)`` if already computed.
+      kin: ``kinematics.leg_kinematics(robot, q)`` if already computed.
     """
-    kin = kinematics.leg_kinematics(q) if kin is None else kin
-    chain = kinematics.leg_chain()
+    kin = kinematics.leg_kinematics(robot, q) if kin is None else kin
+    chain = robot.chain
     dtype = kin.foot_pos.dtype
     rots = kin.link_rot  # (..., leg, link, 3, 3)
     com_b = kin.link_pos + jnp.einsum("...lkij,lkj->...lki", rots, jnp.asarray(chain.com, dtype))
@@ -222,7 +227,7 @@ def _skew(v: jax.Array) -> jax.Array:
 
 
 def inverse_kinematics(
-    foot_pos_b: jax.Array, q_init: jax.Array, iterations: int = IK_ITERATIONS
+    robot: Robot, foot_pos_b: jax.Array, q_init: jax.Array, iterations: int = IK_ITERATIONS
 ) -> jax.Array:
     """Joint angles (12,) that put the feet at ``foot_pos_b`` (4, 3) in B.
 
@@ -231,10 +236,10 @@ def inverse_kinematics(
     iteration evaluates the legs' kinematics once (feet and Jacobians
     together, ``kinematics.leg_kinematics``).
     """
-    lo, hi = (jnp.asarray(v, jnp.float32) for v in hyq.joint_limits())
+    lo, hi = (jnp.asarray(v, jnp.float32) for v in (robot.joint_lower, robot.joint_upper))
 
     def newton(q, _):
-        kin = kinematics.leg_kinematics(q)
+        kin = kinematics.leg_kinematics(robot, q)
         err = foot_pos_b - kin.foot_pos
         jac = kin.jac
         dq = kinematics.solve3(
@@ -294,9 +299,10 @@ def distribute_wrench(
 
 
 def control(
+    robot: Robot,
     params: ControllerParams,
     state: ControllerState,
-    robot: RobotState,
+    truth: RobotState,
     ref: gait.GaitRef,
     base_height_des_m: jax.Array,
     kin: kinematics.LegKinematics | None = None,
@@ -304,20 +310,21 @@ def control(
     """One control step: torques for the planner's reference.
 
     Args:
+      robot: the robot (static).
       params: controller gains.
       state: carried controller state.
-      robot: true robot state.
+      truth: true robot state.
       ref: planner output at this instant.
       base_height_des_m: desired trunk height above the ground [m].
-      kin: ``kinematics.leg_kinematics(robot.q)`` if the caller has it
+      kin: ``kinematics.leg_kinematics(robot, truth.q)`` if the caller has it
         (``simulate.step`` shares it with the labels); computed otherwise.
 
     Returns:
       (new controller state, command).
     """
-    kin = kinematics.leg_kinematics(robot.q) if kin is None else kin
+    kin = kinematics.leg_kinematics(robot, truth.q) if kin is None else kin
     feet_b = kin.foot_pos
-    rot = quat_to_mat(robot.base_quat_w)
+    rot = quat_to_mat(truth.base_quat_w)
     yaw = jnp.arctan2(rot[1, 0], rot[0, 0])
     cy, sy = jnp.cos(yaw), jnp.sin(yaw)
     rot_yaw = jnp.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
@@ -325,15 +332,15 @@ def control(
     # z up), so swing heights and footholds are relative to level ground
     # whatever the trunk's roll and pitch; rotate into B with the attitude.
     rot_hb = rot_yaw.T @ rot  # B -> H
-    dt = hyq.TIMESTEP_S
-    omega_w = rot @ robot.base_angvel_b
+    dt = robot.timestep_s
+    omega_w = rot @ truth.base_angvel_b
     # A foot target p_h in H sits in W at trunk + R_yaw p_h. Where the planner
     # wants a swing foot fixed in W (swing_lock) it assumed the planned trunk
     # motion; integrate the difference to the true motion into an offset, so
     # the foot really stays put; elsewhere the offset decays.
-    vel_act_h = rot_yaw.T @ robot.base_vel_w
+    vel_act_h = rot_yaw.T @ truth.base_vel_w
     # (the planner's trunk motion at a foot uses the nominal foothold)
-    nominal_h = gait.nominal_footholds_b(base_height_des_m)
+    nominal_h = gait.nominal_footholds_b(robot, base_height_des_m)
     perp = jnp.stack([-nominal_h[:, 1], nominal_h[:, 0]], -1)
     d_offset = (ref.base_vel_des_b - vel_act_h[:2])[None, :] + (
         ref.yaw_rate_des - omega_w[2]
@@ -365,7 +372,8 @@ def control(
     # the shift grows with the swing's planned horizontal progress, so that
     # it is in place, and still, when the foot starts to descend
     progress = gait.swing_xy_progress(ref.swing_progress)
-    raibert = jnp.clip(params.foothold_gain_s * vel_err_h, -FOOTHOLD_MAX_M, FOOTHOLD_MAX_M)
+    limit = robot.defaults.foothold_max_m
+    raibert = jnp.clip(params.foothold_gain_s * vel_err_h, -limit, limit)
     offset = jnp.where(
         ref.swing_lock[:, None] > 0.5,
         lock_offset,
@@ -378,12 +386,12 @@ def control(
         ),
     )
     # swing feet: height referenced to the ground (true trunk height), blended
-    dz = ref.ground_weight * (base_height_des_m - robot.base_pos_w[2])
+    dz = ref.ground_weight * (base_height_des_m - truth.base_pos_w[2])
     foot_pos_des_h = ref.foot_pos_des_b + jnp.concatenate([offset, dz[:, None]], -1)
     foot_pos_des_b = foot_pos_des_h @ rot_hb
     foot_vel_des_b = ref.foot_vel_des_b @ rot_hb
-    q_des = inverse_kinematics(foot_pos_des_b, state.q_des)
-    jac_des = kinematics.leg_jacobians(q_des)
+    q_des = inverse_kinematics(robot, foot_pos_des_b, state.q_des)
+    jac_des = kinematics.leg_jacobians(robot, q_des)
     qd_plan = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
     swing = ~ref.stance  # (4,)
 
@@ -397,8 +405,8 @@ def control(
         [ref.base_vel_des_b[None, :] + ref.yaw_rate_des * perp, jnp.zeros((4, 1))], -1
     )
     foot_vel_ground_w = (ref.foot_vel_des_b + trunk_plan_h) @ rot_yaw.T
-    foot_vel_match_b = (foot_vel_ground_w - robot.base_vel_w[None, :]) @ rot - jnp.cross(
-        robot.base_angvel_b[None, :], foot_pos_des_b
+    foot_vel_match_b = (foot_vel_ground_w - truth.base_vel_w[None, :]) @ rot - jnp.cross(
+        truth.base_angvel_b[None, :], foot_pos_des_b
     )
     foot_vel_des_b = jnp.where(swing[:, None], foot_vel_match_b, foot_vel_des_b)
     qd_des = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
@@ -407,14 +415,16 @@ def control(
     w_stance = jnp.repeat(ref.load, 3)
     kp = params.kp_joint + w_stance * (params.kp_joint_stance - params.kp_joint)
     kd = params.kd_joint + w_stance * (params.kd_joint_stance - params.kd_joint)
-    tau_pd = kp * (q_des - robot.q) + kd * (qd_des - robot.qd)
+    tau_pd = kp * (q_des - truth.q) + kd * (qd_des - truth.qd)
 
     # swing legs: inertia feed-forward of the planned joint acceleration
     # (finite difference of the planned joint velocities; bounded so that a
     # phase jump cannot kick the leg)
-    qdd_plan = jnp.clip((qd_plan - state.qd_plan) / hyq.TIMESTEP_S, -QDD_MAX, QDD_MAX)
-    tau_inertia = jnp.einsum("lij,lj->li", leg_inertia(robot.q, kin), qdd_plan.reshape(4, 3))
-    free = swing & ~robot.contact
+    qdd_plan = jnp.clip((qd_plan - state.qd_plan) / robot.timestep_s, -QDD_MAX, QDD_MAX)
+    tau_inertia = jnp.einsum(
+        "lij,lj->li", leg_inertia(robot, truth.q, kin), qdd_plan.reshape(4, 3)
+    )
+    free = swing & ~truth.contact
     tau_inertia = jnp.where(free[:, None], tau_inertia, 0.0).reshape(12)
 
     # trunk wrench in W
@@ -423,14 +433,14 @@ def control(
         [rot_hb[2, 1] - rot_hb[1, 2], rot_hb[0, 2] - rot_hb[2, 0], 0.0]
     )  # roll and pitch of B in H
     att_err_w = rot_yaw @ att_err
-    gravity = 9.81
+    gravity = robot.gravity_mps2
     force = jnp.array(
         [
-            params.kd_vel_xy * (vel_des_w[0] - robot.base_vel_w[0]),
-            params.kd_vel_xy * (vel_des_w[1] - robot.base_vel_w[1]),
+            params.kd_vel_xy * (vel_des_w[0] - truth.base_vel_w[0]),
+            params.kd_vel_xy * (vel_des_w[1] - truth.base_vel_w[1]),
             params.mass_kg * gravity
-            + params.kp_height * (base_height_des_m - robot.base_pos_w[2])
-            - params.kd_height * robot.base_vel_w[2],
+            + params.kp_height * (base_height_des_m - truth.base_pos_w[2])
+            - params.kd_height * truth.base_vel_w[2],
         ]
     )
     omega_des_w = jnp.array([0.0, 0.0, ref.yaw_rate_des])
@@ -438,7 +448,7 @@ def control(
     lever_w = (feet_b - params.com_b[None, :]) @ rot.T
     # support only from feet that are planned in stance and touch the ground: a
     # late foot pushed down before touchdown would hit the ground at speed
-    load = ref.load * robot.contact
+    load = ref.load * truth.contact
     f_w = distribute_wrench(
         jnp.concatenate([force, moment]),
         lever_w,
@@ -449,8 +459,12 @@ def control(
     f_b = f_w @ rot  # rows: R^T f_i
     tau_ff = -jnp.einsum("lji,lj->li", kin.jac, f_b).reshape(12)
 
-    tau = tau_pd + robot.bias_legs + tau_ff + tau_inertia
-    tau = jnp.clip(tau, -hyq.TORQUE_LIMIT_NM, hyq.TORQUE_LIMIT_NM)
+    tau = tau_pd + truth.bias_legs + tau_ff + tau_inertia
+    if robot.defaults.joint_damping_ff:  # cancel the joints' known viscous damping
+        damping = jnp.asarray(robot.defaults.joint_damping_ff * robot.joint_damping, tau.dtype)
+        tau = tau + damping * truth.qd
+    limit = jnp.asarray(robot.torque_limit_nm, tau.dtype)
+    tau = jnp.clip(tau, -limit, limit)
     command = Command(
         tau=tau,
         q_des=q_des,

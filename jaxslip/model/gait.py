@@ -24,8 +24,9 @@ while it descends (after ``SWING_XY_END``), and moves to the next foothold in
 between along a smoothstep; so an early or late touchdown meets the ground at
 zero horizontal speed in W (no scuffing, no false slip labels). The height
 rises fast (sine) to ``step_height_m`` and descends to meet the ground at the
-planned touchdown with a small downward speed ``TOUCHDOWN_SPEED``; the stance
-foot then presses on to ``STANCE_DEPTH_M`` below the ground over ``PRESS_S``.
+planned touchdown with a small downward speed (the robot's
+``touchdown_speed_mps``); the stance foot then presses on to the robot's
+``stance_depth_m`` below the ground over ``press_s``.
 
 * Trot: diagonal pairs LF+RH and RF+LH swing half a cycle apart;
   ``cycle_s = period_s`` and ``swing_frac = 1 - duty``.
@@ -42,8 +43,8 @@ foot then presses on to ``STANCE_DEPTH_M`` below the ground over ``PRESS_S``.
   over 6.4 s) instead of lunging between triangle centroids.
 
 Before the gait starts (the first ``STAND_S``) the trunk moves back so that
-the robot's centre of mass (``_nominal_com_b``, 3.9 cm ahead of and 1.5 cm
-left of the trunk origin) lies over the centroid of the nominal feet: the
+the robot's centre of mass (``robot.com_nominal_b``; HyQ's is 3.9 cm ahead of
+and 1.5 cm left of the trunk origin) lies over the centroid of the nominal feet: the
 trot's diagonal support lines then pass under it, and the crawl's sway is
 symmetric.
 """
@@ -53,10 +54,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 
-from jaxslip.model import hyq, kinematics
+from jaxslip.model import kinematics
+from jaxslip.robots.robot import Robot
 
 CRAWL = 0
 TROT = 1
@@ -70,8 +71,6 @@ CRAWL_ORDER = (2, 0, 3, 1)
 CRAWL_PAIR_GAP_S = 0.2
 # Standing time before the gait starts, and the speed ramp after it [s].
 STAND_S = 0.5
-# Stance feet are commanded this far below level ground [m].
-STANCE_DEPTH_M = 0.01
 RAMP_S = 1.0
 # Swing-leg load fade-out before lift-off and fade-in after touchdown [s].
 FADE_OUT_S = 0.15
@@ -81,10 +80,12 @@ FADE_IN_S = 0.03
 SWING_XY_START = 0.1
 SWING_XY_END = 0.75
 SWING_APEX = 0.45
-# Downward foot speed at the planned touchdown, and the time the foot then
-# takes to press on to STANCE_DEPTH_M below the ground [m/s], [s].
-TOUCHDOWN_SPEED = 0.15
-PRESS_S = 2.0 * STANCE_DEPTH_M / TOUCHDOWN_SPEED
+
+
+def press_s(robot: Robot) -> float:
+    """Time a stance foot takes to press on to ``stance_depth_m`` after touchdown [s]."""
+    d = robot.defaults
+    return 2.0 * d.stance_depth_m / d.touchdown_speed_mps
 
 
 class GaitParams(NamedTuple):
@@ -152,20 +153,27 @@ class GaitRef(NamedTuple):
     unload: jax.Array
 
 
-def default_params(gait: str = "trot", speed_mps: float = 0.3, **overrides) -> GaitParams:
-    """Returns sensible parameters for ``gait`` ("crawl" or "trot") at forward speed."""
+def default_params(
+    robot: Robot, gait: str = "trot", speed_mps: float = 0.3, **overrides
+) -> GaitParams:
+    """Sensible parameters for ``gait`` ("crawl" or "trot") at forward speed, for a robot.
+
+    Step height, period and sway are the robot's defaults (``robot.defaults``:
+    Froude-scaled from its leg length); the trunk height is its nominal height.
+    """
     if gait not in GAITS:
         raise ValueError(f"unknown gait {gait!r}; expected one of {sorted(GAITS)}")
+    d = robot.defaults
     values = dict(
         gait=GAITS[gait],
         vel_cmd_b=np.array([speed_mps, 0.0]),
         yaw_rate=0.0,
-        step_height_m=0.1 if gait == "crawl" else 0.06,
-        period_s=1.6 if gait == "crawl" else 0.7,
+        step_height_m=d.crawl_step_height_m if gait == "crawl" else d.trot_step_height_m,
+        period_s=d.crawl_period_s if gait == "crawl" else d.trot_period_s,
         duty=0.6,
         crawl_swing_frac=0.375,
-        crawl_sway_m=0.05,
-        base_height_m=hyq.nominal_base_height(),
+        crawl_sway_m=d.crawl_sway_m,
+        base_height_m=robot.nominal_height_m,
     )
     values.update(overrides)
     return GaitParams(
@@ -176,31 +184,22 @@ def default_params(gait: str = "trot", speed_mps: float = 0.3, **overrides) -> G
     )
 
 
-def nominal_footholds_b(base_height_m: jax.Array) -> jax.Array:
+def nominal_footholds_b(robot: Robot, base_height_m: jax.Array) -> jax.Array:
     # the foot-site height when the sphere touches level ground (no stance depth)
     """Nominal stance footholds in B (4, 3) for a trunk at ``base_height_m`` [m]."""
-    xy = _nominal_feet_b()[:, :2]
-    z = -(base_height_m - hyq.FOOT_RADIUS_M)
+    xy = nominal_feet_b(robot)[:, :2]
+    z = -(base_height_m - robot.foot_radius_m)
     return jnp.concatenate(
         [jnp.asarray(xy, jnp.float32), jnp.broadcast_to(z, (4, 1)).astype(jnp.float32)], -1
     )
 
 
 @functools.cache
-def _nominal_feet_b() -> np.ndarray:
+def nominal_feet_b(robot: Robot) -> np.ndarray:
+    """(4, 3) feet in B at the nominal pose [m] (float32 kinematics, as the rollout uses)."""
     with jax.ensure_compile_time_eval():
-        return np.asarray(kinematics.foot_positions(jnp.asarray(hyq.Q_NOMINAL, jnp.float32)))
-
-
-@functools.cache
-def _nominal_com_b() -> np.ndarray:
-    # Whole-robot CoM in B at Q_NOMINAL, from the model (x 0.039, y 0.015 m).
-    model = hyq.hyq_model()
-    data = mujoco.MjData(model)
-    data.qpos[7:] = hyq.Q_NOMINAL
-    mujoco.mj_kinematics(model, data)
-    mujoco.mj_comPos(model, data)
-    return np.asarray(data.subtree_com[model.body("trunk").id][:2] - data.qpos[:2])
+        q = jnp.asarray(robot.q_nominal, jnp.float32)
+        return np.asarray(kinematics.foot_positions(robot, q))
 
 
 def _smoothstep(x: jax.Array) -> jax.Array:
@@ -232,7 +231,7 @@ def _pattern(params: GaitParams):
     return cycle, swing, offset
 
 
-def _com_shift(params: GaitParams, t: jax.Array) -> jax.Array:
+def _com_shift(robot: Robot, params: GaitParams, t: jax.Array) -> jax.Array:
     """Planned trunk shift relative to the feet, in B (2,), at time t since the start.
 
     During the stand the trunk moves back by the CoM offset, so that the CoM
@@ -242,7 +241,7 @@ def _com_shift(params: GaitParams, t: jax.Array) -> jax.Array:
     cycle), reached from the centre by a smoothstep that ends at the first
     lift-off (LH).
     """
-    com = jnp.asarray(_nominal_com_b(), jnp.float32)
+    com = jnp.asarray(robot.com_nominal_b[:2], jnp.float32)
     centre = -com * _smoothstep(t / STAND_S)
     t_gait = jnp.maximum(t - STAND_S, 0.0)
     cycle, swing, _ = _pattern(params)
@@ -258,7 +257,7 @@ def _com_shift(params: GaitParams, t: jax.Array) -> jax.Array:
     return centre + jnp.stack([jnp.zeros_like(sway), sway])
 
 
-def _feet(params: GaitParams, t: jax.Array):
+def _feet(robot: Robot, params: GaitParams, t: jax.Array):
     """Desired feet in B (4, 3), stance (4,), load (4,), CoM shift (2,) at time t."""
     t_gait = t - STAND_S
     started = t_gait >= 0.0
@@ -270,7 +269,7 @@ def _feet(params: GaitParams, t: jax.Array):
     lead = jnp.where(params.gait == TROT, jnp.maximum(0.5 - swing, 0.0), 0.0)
     phase = jnp.mod(t_gait / cycle - offset - lead, 1.0)  # (4,) 0 at lift-off
     stance = (phase >= swing) | ~started
-    nominal = nominal_footholds_b(params.base_height_m)
+    nominal = nominal_footholds_b(robot, params.base_height_m)
     # velocity of the trunk at each nominal foothold (yaw rate adds w x p)
     ramp = jnp.clip(t_gait / RAMP_S, 0.0, 1.0)
     # Feet are planned in ground coordinates G = xy_B + D(t), where D is the
@@ -310,28 +309,30 @@ def _feet(params: GaitParams, t: jax.Array):
     xy_stance = g_stance - now
     xy_swing = g_swing - now
     # height above level ground: a fast sine rise from the stance target
-    # (STANCE_DEPTH_M below the ground) to the apex, then a descent that
-    # meets the ground at s = 1 with a small downward speed TOUCHDOWN_SPEED;
-    # after touchdown the foot presses on to STANCE_DEPTH_M below the ground
-    # over PRESS_S (cubic, continuous in position and velocity).
+    # (stance_depth_m below the ground) to the apex, then a descent that
+    # meets the ground at s = 1 with a small downward speed touchdown_speed_mps;
+    # after touchdown the foot presses on to stance_depth_m below the ground
+    # over press_s (cubic, continuous in position and velocity).
     apex = SWING_APEX
     h = params.step_height_m
-    depth = STANCE_DEPTH_M
+    depth = robot.defaults.stance_depth_m
+    touchdown_speed = robot.defaults.touchdown_speed_mps
+    press = press_s(robot)
     rise = -depth + (h + depth) * jnp.sin(0.5 * jnp.pi * jnp.clip(s_swing / apex, 0.0, 1.0))
     x = jnp.clip((s_swing - apex) / (1.0 - apex), 0.0, 1.0)
-    m_end = -TOUCHDOWN_SPEED * (1.0 - apex) * swing_s
+    m_end = -touchdown_speed * (1.0 - apex) * swing_s
     descend = h * (2 * x**3 - 3 * x**2 + 1) + m_end * (x**3 - x**2)
     z_swing = jnp.where(s_swing <= apex, rise, descend)
     t_since_touchdown = (phase - swing) * cycle
     # legs standing since before the gait started are already pressed in
     pressed = ~started | (t_since_touchdown >= t_gait - 1e-6)
-    u = jnp.clip(t_since_touchdown / PRESS_S, 0.0, 1.0)
-    m_press = -TOUCHDOWN_SPEED * PRESS_S
+    u = jnp.clip(t_since_touchdown / press, 0.0, 1.0)
+    m_press = -touchdown_speed * press
     z_stance = m_press * (u**3 - 2 * u**2 + u) - depth * (-2 * u**3 + 3 * u**2)
     z_stance = jnp.where(pressed, -depth, z_stance)
     xy = jnp.where(stance[:, None], xy_stance, xy_swing)
     z = jnp.where(stance, z_stance, z_swing)
-    shift = _com_shift(params, t)
+    shift = _com_shift(robot, params, t)
     pos = nominal + jnp.concatenate([xy - shift[None, :], z[:, None]], -1)
     # load share: fade out before lift-off, fade in after touchdown
     t_to_liftoff = (1.0 - phase) * cycle
@@ -359,13 +360,14 @@ def _feet(params: GaitParams, t: jax.Array):
     return pos, stance, load, shift, ramp, extra
 
 
-def gait_reference(params: GaitParams, t: jax.Array) -> GaitRef:
+def gait_reference(robot: Robot, params: GaitParams, t: jax.Array) -> GaitRef:
     """The planner at time ``t`` [s] (t >= 0), for one rollout.
 
     Velocities are the exact time derivatives of the planned positions
     (forward-mode autodiff through the planner).
 
     Args:
+      robot: the robot (static).
       params: gait parameters (unbatched; vmap for many rollouts).
       t: () time since the start of the gait [s].
 
@@ -375,11 +377,11 @@ def gait_reference(params: GaitParams, t: jax.Array) -> GaitRef:
     t = jnp.asarray(t, jnp.float32)
 
     def pos_and_shift(tt):
-        pos, _, _, shift, _, _ = _feet(params, tt)
+        pos, _, _, shift, _, _ = _feet(robot, params, tt)
         return pos, shift
 
     (pos, shift), (vel, shift_vel) = jax.jvp(pos_and_shift, (t,), (jnp.ones_like(t),))
-    _, stance, load, _, ramp, (ground_weight, lock, swing_s, unload) = _feet(params, t)
+    _, stance, load, _, ramp, (ground_weight, lock, swing_s, unload) = _feet(robot, params, t)
     base_vel = ramp * params.vel_cmd_b + shift_vel
     return GaitRef(
         pos,

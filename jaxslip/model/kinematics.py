@@ -1,14 +1,16 @@
-"""Leg kinematics of HyQ in the base frame B, derived from the shipped MJCF.
+"""Leg kinematics in the base frame B, from a robot's kinematic chain.
 
-Each leg is the serial chain trunk -> hip assembly (HAA) -> upper leg (HFE)
--> lower leg (KFE) -> foot site. Body offsets, orientations and joint axes are
-read from ``hyq_model()`` once, so the functions here agree with MuJoCo by
-construction; tests check them against ``site_xpos`` and ``mj_jacSite``.
-(The thesis's Appendix B matrices have typos; nothing here comes from them.)
+Each leg is the serial chain trunk -> hip abduction link -> hip flexion link
+-> knee link -> foot centre. The chain (``robot.chain``: link offsets,
+orientations, joint axes, foot offset) is read from the robot's MJCF once
+(``jaxslip.robots``), so the functions here agree with MuJoCo by construction;
+tests check them against ``site_xpos`` and ``mj_jacSite`` for every shipped
+robot. (The thesis's Appendix B matrices have typos; nothing here comes from
+them.) Imports no MuJoCo: a robot read from a config serves the runtime.
 
-All functions are pure, jit- and vmap-able, and accept any leading batch
-shape. Constants are cast to the dtype of ``q``, so float64 inputs (with
-``jax_enable_x64``) give float64 results.
+All functions are pure, jit- and vmap-able, take the robot first (static under
+``jit``) and accept any leading batch shape. Constants are cast to the dtype of
+``q``, so float64 inputs (with ``jax_enable_x64``) give float64 results.
 """
 
 import functools
@@ -18,59 +20,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import rotations
-from jaxslip.model import hyq
+from jaxslip.robots.robot import Chain, Robot
 
-
-class LegChain(NamedTuple):
-    """Static description of the four legs' serial chains (numpy, float64).
-
-    Attributes:
-      body_pos: (4, 3, 3) body origin of [hip, upper, lower] in its parent [m].
-      body_rot: (4, 3, 3, 3) rotation of each body frame relative to its parent.
-      joint_axis: (4, 3, 3) joint axis in each body's own frame (unit).
-      foot_pos: (4, 3) foot site in the lower-leg frame [m].
-      mass: (4, 3) link masses [kg].
-      com: (4, 3, 3) link centres of mass in the link frame [m].
-      inertia: (4, 3, 3, 3) link inertia about the COM, in the link frame [kg m^2].
-    """
-
-    body_pos: np.ndarray
-    body_rot: np.ndarray
-    joint_axis: np.ndarray
-    foot_pos: np.ndarray
-    mass: np.ndarray
-    com: np.ndarray
-    inertia: np.ndarray
-
-
-@functools.cache
-def leg_chain() -> LegChain:
-    """Reads the legs' kinematic and inertial parameters from the shipped MJCF."""
-    model = hyq.hyq_model()
-    shapes = {k: [] for k in LegChain._fields}
-    for leg, site in zip(hyq.LEGS, hyq.FOOT_SITES, strict=True):
-        pos, rot, axis, mass, com, inertia = [], [], [], [], [], []
-        for j in hyq.JOINTS_PER_LEG:
-            jnt = model.joint(f"{leg.lower()}_{j.lower()}_joint")
-            if np.any(jnt.pos != 0):
-                raise ValueError(f"joint {jnt.name} is not at its body origin")
-            body = model.body(jnt.bodyid[0])
-            pos.append(body.pos.copy())
-            rot.append(rotations.quat_to_mat(body.quat))
-            axis.append(jnt.axis.copy())
-            mass.append(body.mass[0])
-            com.append(body.ipos.copy())
-            r_i = rotations.quat_to_mat(body.iquat)
-            inertia.append(r_i @ np.diag(body.inertia) @ r_i.T)
-        foot = model.site(site)
-        if foot.bodyid[0] != jnt.bodyid[0]:
-            raise ValueError(f"site {site} is not on the lower leg")
-        for key, val in zip(
-            LegChain._fields, (pos, rot, axis, foot.pos.copy(), mass, com, inertia), strict=True
-        ):
-            shapes[key].append(np.asarray(val, dtype=np.float64))
-    return LegChain(**{k: np.stack(v) for k, v in shapes.items()})
+#: The legs' chain type (``jaxslip.robots.Chain``), under its former name.
+LegChain = Chain
 
 
 def _axis_angle(axis: jax.Array, angle: jax.Array) -> jax.Array:
@@ -81,10 +34,11 @@ def _axis_angle(axis: jax.Array, angle: jax.Array) -> jax.Array:
     return jnp.eye(3, dtype=angle.dtype) + s * k + (1.0 - c) * (k @ k)
 
 
-def leg_link_frames(q_leg: jax.Array, leg: int) -> tuple[jax.Array, jax.Array]:
+def leg_link_frames(robot: Robot, q_leg: jax.Array, leg: int) -> tuple[jax.Array, jax.Array]:
     """Link frames of one leg in B.
 
     Args:
+      robot: the robot (static).
       q_leg: (3,) joint angles HAA, HFE, KFE [rad].
       leg: leg index 0..3 (LF, RF, LH, RH), static.
 
@@ -92,7 +46,7 @@ def leg_link_frames(q_leg: jax.Array, leg: int) -> tuple[jax.Array, jax.Array]:
       (B_R_links (3, 3, 3), B_p_links (3, 3)): rotation and origin of the hip,
       upper-leg and lower-leg frames (after their joint rotation) in B [m].
     """
-    chain = leg_chain()
+    chain = robot.chain
     dtype = q_leg.dtype
     rot = jnp.eye(3, dtype=dtype)
     pos = jnp.zeros(3, dtype=dtype)
@@ -109,15 +63,15 @@ def leg_link_frames(q_leg: jax.Array, leg: int) -> tuple[jax.Array, jax.Array]:
     return jnp.stack(rots), jnp.stack(poss)
 
 
-def leg_foot_position(q_leg: jax.Array, leg: int) -> jax.Array:
+def leg_foot_position(robot: Robot, q_leg: jax.Array, leg: int) -> jax.Array:
     """Foot position of one leg in B: x_f^b = FK(q_leg) [m], shape (3,)."""
-    rots, poss = leg_link_frames(q_leg, leg)
-    return poss[2] + rots[2] @ jnp.asarray(leg_chain().foot_pos[leg], q_leg.dtype)
+    rots, poss = leg_link_frames(robot, q_leg, leg)
+    return poss[2] + rots[2] @ jnp.asarray(robot.chain.foot_pos[leg], q_leg.dtype)
 
 
-def leg_jacobian(q_leg: jax.Array, leg: int) -> jax.Array:
+def leg_jacobian(robot: Robot, q_leg: jax.Array, leg: int) -> jax.Array:
     """Foot Jacobian of one leg, d x_f^b / d q_leg, shape (3, 3) [m/rad]."""
-    return jax.jacfwd(leg_foot_position)(q_leg, leg)
+    return jax.jacfwd(leg_foot_position, argnums=1)(robot, q_leg, leg)
 
 
 def _matmul(a: jax.Array, b: jax.Array) -> jax.Array:
@@ -157,9 +111,9 @@ class LegKinematics(NamedTuple):
 
 
 @functools.cache
-def _joint_skews() -> tuple[np.ndarray, np.ndarray]:
+def _joint_skews(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Skew matrices K of the joint axes and K @ K, each (4, 3, 3, 3) (float64)."""
-    axis = leg_chain().joint_axis
+    axis = robot.chain.joint_axis
     k = np.zeros(axis.shape + (3,))
     k[..., 0, 1], k[..., 0, 2] = -axis[..., 2], axis[..., 1]
     k[..., 1, 0], k[..., 1, 2] = axis[..., 2], -axis[..., 0]
@@ -172,7 +126,7 @@ def _as_float(q: jax.Array) -> jax.Array:
     return q if jnp.issubdtype(q.dtype, jnp.floating) else q.astype(jnp.float32)
 
 
-def leg_kinematics(q: jax.Array) -> LegKinematics:
+def leg_kinematics(robot: Robot, q: jax.Array) -> LegKinematics:
     """Forward kinematics of all four legs at once, with the foot Jacobians.
 
     The same chain as ``leg_link_frames`` (Rodrigues joint rotations), with
@@ -183,6 +137,7 @@ def leg_kinematics(q: jax.Array) -> LegKinematics:
     everything the controller and the labels need at one q.
 
     Args:
+      robot: the robot (static).
       q: (..., 12) joint angles [rad].
 
     Returns:
@@ -190,9 +145,9 @@ def leg_kinematics(q: jax.Array) -> LegKinematics:
     """
     q = _as_float(q)
     dtype = q.dtype
-    chain = leg_chain()
+    chain = robot.chain
     q_legs = q.reshape(q.shape[:-1] + (4, 3))
-    k, k2 = (jnp.asarray(x, dtype) for x in _joint_skews())
+    k, k2 = (jnp.asarray(x, dtype) for x in _joint_skews(robot))
     s = jnp.sin(q_legs)[..., None, None]
     c = jnp.cos(q_legs)[..., None, None]
     joint_rot = jnp.eye(3, dtype=dtype) + s * k + (1.0 - c) * k2  # (..., 4, 3 joints, 3, 3)
@@ -221,27 +176,31 @@ def leg_kinematics(q: jax.Array) -> LegKinematics:
     )
 
 
-def foot_positions(q: jax.Array) -> jax.Array:
+def foot_positions(robot: Robot, q: jax.Array) -> jax.Array:
     """Foot positions in the base frame B.
 
     Args:
+      robot: the robot (static).
       q: (..., 12) joint angles [rad], legs LF, RF, LH, RH x HAA, HFE, KFE.
 
     Returns:
       (..., 4, 3) x_f^b, foot-site positions in B [m] (SPEC §2).
     """
-    return leg_kinematics(q).foot_pos
+    return leg_kinematics(robot, q).foot_pos
 
 
-def leg_jacobians(q: jax.Array) -> jax.Array:
+def leg_jacobians(robot: Robot, q: jax.Array) -> jax.Array:
     """Per-leg foot Jacobians J_i(q_i) in B, shape (..., 4, 3, 3) [m/rad]."""
-    return leg_kinematics(q).jac
+    return leg_kinematics(robot, q).jac
 
 
-def foot_velocities(q: jax.Array, qd: jax.Array, kin: LegKinematics | None = None) -> jax.Array:
+def foot_velocities(
+    robot: Robot, q: jax.Array, qd: jax.Array, kin: LegKinematics | None = None
+) -> jax.Array:
     """Foot velocities relative to the trunk, in B: x_f^b dot = J(q) q dot.
 
     Args:
+      robot: the robot (static).
       q: (..., 12) joint angles [rad].
       qd: (..., 12) joint velocities [rad/s].
       kin: ``leg_kinematics(q)`` if already computed.
@@ -249,7 +208,7 @@ def foot_velocities(q: jax.Array, qd: jax.Array, kin: LegKinematics | None = Non
     Returns:
       (..., 4, 3) foot velocities in B [m/s] (SPEC §2).
     """
-    jac = (leg_kinematics(q) if kin is None else kin).jac
+    jac = (leg_kinematics(robot, q) if kin is None else kin).jac
     qd = jnp.asarray(qd, dtype=jac.dtype).reshape(qd.shape[:-1] + (4, 3))
     return _matvec(jac, qd)
 

@@ -1,12 +1,13 @@
 """Scenario presets: the thesis layouts (SPEC §7) and the randomised ``random``.
 
-A scenario turns (seed, rollout index) into one rollout's ``RolloutParams``.
+A scenario turns (robot, seed, rollout index) into one rollout's ``RolloutParams``.
 Each rollout's key is ``fold_in(PRNGKey(seed), index)``, so rollout i is the
 same whatever the batch size, chunking or number of devices.
 
 Presets (robot starts at the origin heading +x, ground mu 1.0, ice mu 0.01 for
 crawl and 0.02 for trot, see ``CRAWL_ICE_MU`` and ``TROT_ICE_MU``; SPEC §7's
-0.08 is ``ICE_MU``):
+0.08 is ``ICE_MU``; speeds, slab positions and track widths are the robot's
+defaults, ``robot.defaults.preset_*`` — HyQ's below):
 
 * ``crawl-one``: crawl at 0.02 m/s; an ice slab ahead of LF only: LF lands on
   it at its first step and slides; the hind legs never reach it.
@@ -29,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslip.model import controller, gait, sensors, simulate, terrain
+from jaxslip.robots.robot import Robot
 
 ICE_MU = 0.08
 # Trot presets use ice below the `random` range: a trot that keeps its trunk
@@ -46,26 +48,33 @@ TROT_ICE_MU = 0.02
 # between support triangles.
 CRAWL_ICE_MU = 0.01
 GROUND_MU = 1.0
-# x range of the trot presets' slab [m]: the front feet (x 0.37 at start) are on
-# it from about 2.3 s to 4.4 s at 0.2 m/s; the hind feet (x -0.37) reach it only
-# after about 6 s, past the preset's 5.5 s.
-TROT_SLAB_X = (0.68, 1.05)
+# The trot presets' slab (``robot.defaults.trot_slab_x_m``; HyQ: x 0.68-1.05 m):
+# the front feet (x 0.37 at start) are on it from about 2.3 s to 4.4 s at 0.2 m/s;
+# the hind feet (x -0.37) reach it only after about 6 s, past the preset's 5.5 s.
 
 
 @dataclasses.dataclass(frozen=True)
 class RandomRanges:
-    """Ranges of the ``random`` scenario (uniform unless stated)."""
+    """Ranges of the ``random`` scenario (uniform unless stated).
 
+    The robot-sized ranges (speeds, heights, periods, sways, patch sizes and
+    placement) come from the robot (``for_robot``: its ``Defaults``, Froude-scaled
+    from its leg length); the dimensionless ones have their defaults here.
+    """
+
+    crawl_speed_mps: tuple
+    trot_speed_mps: tuple
+    lateral_speed_mps: tuple
+    yaw_rate_rps: tuple
+    crawl_step_height_m: tuple
+    trot_step_height_m: tuple
+    crawl_period_s: tuple  # one leg's slot; the cycle is 4x
+    crawl_sway_m: tuple  # lateral CoM offset during a pair of swings
+    trot_period_s: tuple
+    patch_size_m: tuple
+    patch_lateral_m: tuple
+    patch_start_m: float  # patches lie from this far ahead of the trunk (the front feet) [m]
     p_trot: float = 0.5  # probability of trot (else crawl)
-    crawl_speed_mps: tuple = (0.01, 0.04)
-    trot_speed_mps: tuple = (0.1, 0.5)
-    lateral_speed_mps: tuple = (-0.05, 0.05)
-    yaw_rate_rps: tuple = (-0.1, 0.1)
-    crawl_step_height_m: tuple = (0.08, 0.12)
-    trot_step_height_m: tuple = (0.05, 0.07)
-    crawl_period_s: tuple = (1.5, 2.0)  # one leg's slot; the cycle is 4x
-    crawl_sway_m: tuple = (0.04, 0.055)  # lateral CoM offset during a pair of swings
-    trot_period_s: tuple = (0.6, 0.8)
     trot_duty: tuple = (0.6, 0.7)
     ground_mu: tuple = (0.6, 1.2)
     ice_mu: tuple = (0.03, 0.15)  # trot
@@ -73,9 +82,28 @@ class RandomRanges:
     # (see CRAWL_ICE_MU)
     crawl_ice_mu: tuple = (0.005, 0.05)
     max_patches: int = terrain.MAX_PATCHES
-    patch_size_m: tuple = (0.3, 1.0)
-    patch_lateral_m: tuple = (-0.4, 0.4)
     noise_scale: tuple = (0.5, 1.5)
+
+    @classmethod
+    def for_robot(cls, robot: Robot, **overrides) -> "RandomRanges":
+        """The ranges for ``robot`` (its ``Defaults``), with ``overrides``."""
+        d = robot.defaults
+        values = dict(
+            crawl_speed_mps=d.crawl_speed_mps,
+            trot_speed_mps=d.trot_speed_mps,
+            lateral_speed_mps=d.lateral_speed_mps,
+            yaw_rate_rps=d.yaw_rate_rps,
+            crawl_step_height_m=d.crawl_step_height_range_m,
+            trot_step_height_m=d.trot_step_height_range_m,
+            crawl_period_s=d.crawl_period_range_s,
+            crawl_sway_m=d.crawl_sway_range_m,
+            trot_period_s=d.trot_period_range_s,
+            patch_size_m=d.patch_size_m,
+            patch_lateral_m=d.patch_lateral_m,
+            patch_start_m=d.patch_start_m,
+        )
+        values.update(overrides)
+        return cls(**values)
 
 
 PRESETS = ("crawl-one", "crawl-multi", "trot-one", "trot-multi")
@@ -100,24 +128,23 @@ def _stride_w(params: gait.GaitParams) -> float:
     return float(params.vel_cmd_b[0]) * cycle
 
 
-def _feet_x0() -> np.ndarray:
-    return np.asarray(gait._nominal_feet_b())
-
-
-def _preset_layout(name: str) -> _Layout:
-    feet = _feet_x0()  # nominal feet in B = W at start
-    band = 0.15  # half width of a leg's track [m]
+def _preset_layout(robot: Robot, name: str) -> _Layout:
+    feet = gait.nominal_feet_b(robot)  # nominal feet in B = W at start
+    d = robot.defaults
+    band = d.track_band_m  # half width of a leg's track [m]
 
     def track(leg, x_lo, x_hi, mu=CRAWL_ICE_MU):
         y = feet[leg, 1]
         return ((x_lo, y - band), (x_hi, y + band), mu)
 
     if name == "crawl-one":
-        p = gait.default_params("crawl", 0.02, period_s=1.2)
+        p = gait.default_params(robot, "crawl", d.preset_crawl_one_speed_mps,
+                                period_s=d.preset_crawl_period_s)  # fmt: skip
         x = feet[0, 0] + 0.05
         return _Layout(p, terrain.with_patches(GROUND_MU, [track(0, x, x + 0.5)]))
     if name == "crawl-multi":
-        p = gait.default_params("crawl", 0.03, period_s=1.2)
+        p = gait.default_params(robot, "crawl", d.preset_crawl_multi_speed_mps,
+                                period_s=d.preset_crawl_period_s)  # fmt: skip
         s = _stride_w(p)
         patches = []
         # leg i meets ice at its (i+1)-th touchdown: a slab one stride long
@@ -126,21 +153,15 @@ def _preset_layout(name: str) -> _Layout:
             centre = feet[leg, 0] + (k - 0.5) * s
             patches.append(track(leg, centre - 0.4 * s, centre + 0.4 * s))
         return _Layout(p, terrain.with_patches(GROUND_MU, patches))
+    slab_x = d.trot_slab_x_m
     if name == "trot-one":
-        p = gait.default_params("trot", 0.2)
+        p = gait.default_params(robot, "trot", d.preset_trot_speed_mps)
         return _Layout(
-            p,
-            terrain.with_patches(
-                GROUND_MU, [track(0, TROT_SLAB_X[0], TROT_SLAB_X[1], TROT_ICE_MU)]
-            ),
+            p, terrain.with_patches(GROUND_MU, [track(0, slab_x[0], slab_x[1], TROT_ICE_MU)])
         )
     if name == "trot-multi":
-        p = gait.default_params("trot", 0.2)
-        slab = (
-            (TROT_SLAB_X[0], feet[1, 1] - band),
-            (TROT_SLAB_X[1], feet[0, 1] + band),
-            TROT_ICE_MU,
-        )
+        p = gait.default_params(robot, "trot", d.preset_trot_speed_mps)
+        slab = ((slab_x[0], feet[1, 1] - band), (slab_x[1], feet[0, 1] + band), TROT_ICE_MU)
         return _Layout(p, terrain.with_patches(GROUND_MU, [slab]))
     raise ValueError(f"unknown preset {name!r}")
 
@@ -150,7 +171,7 @@ def _uniform(key, lo_hi):
     return jax.random.uniform(key, minval=lo, maxval=hi)
 
 
-def _random_rollout(key: jax.Array, ranges: RandomRanges, seconds: float):
+def _random_rollout(robot: Robot, key: jax.Array, ranges: RandomRanges, seconds: float):
     """One rollout of the ``random`` scenario (traceable; vmap over keys)."""
     k = iter(jax.random.split(key, 24))
     is_trot = jax.random.bernoulli(next(k), ranges.p_trot)  # gait ~ Bernoulli(p_trot)
@@ -167,7 +188,7 @@ def _random_rollout(key: jax.Array, ranges: RandomRanges, seconds: float):
     period = jnp.where(
         is_trot, _uniform(next(k), ranges.trot_period_s), _uniform(next(k), ranges.crawl_period_s)
     )
-    base = gait.default_params("trot")
+    base = gait.default_params(robot, "trot")
     g = base._replace(
         gait=jnp.where(is_trot, gait.TROT, gait.CRAWL).astype(jnp.int32),
         vel_cmd_b=jnp.stack([speed, lateral]).astype(jnp.float32),
@@ -191,7 +212,7 @@ def _random_rollout(key: jax.Array, ranges: RandomRanges, seconds: float):
     )
     direction = jnp.stack([speed, lateral]) / jnp.linalg.norm(jnp.stack([speed, lateral]))
     normal = jnp.stack([-direction[1], direction[0]])
-    centre_b = (0.37 + d)[:, None] * direction + lat[:, None] * normal
+    centre_b = (ranges.patch_start_m + d)[:, None] * direction + lat[:, None] * normal
     c, s = jnp.cos(yaw0), jnp.sin(yaw0)
     rot = jnp.array([[c, -s], [s, c]])
     centre_w = centre_b @ rot.T
@@ -217,16 +238,18 @@ def _random_rollout(key: jax.Array, ranges: RandomRanges, seconds: float):
 
 
 def rollout_params(
+    robot: Robot,
     scenario: str,
     seed: int,
     indices: np.ndarray,
     seconds: float | None = None,
     noise_scale: float = 1.0,
-    ranges: RandomRanges = RandomRanges(),
+    ranges: RandomRanges | None = None,
 ) -> simulate.RolloutParams:
     """Batched ``RolloutParams`` for rollouts ``indices`` of a scenario.
 
     Args:
+      robot: the robot.
       scenario: one of ``SCENARIOS``.
       seed: dataset seed.
       indices: (B,) global rollout indices.
@@ -234,7 +257,7 @@ def rollout_params(
         travelled in that time); default ``DEFAULT_SECONDS``.
       noise_scale: multiplies the sensor noise levels (presets: the defaults;
         ``random``: the per-rollout draws, so 1 is the training distribution).
-      ranges: ``random`` only: the distribution.
+      ranges: ``random`` only: the distribution (default ``RandomRanges.for_robot``).
 
     Returns:
       RolloutParams with a leading axis of size B.
@@ -243,19 +266,20 @@ def rollout_params(
         raise ValueError(f"unknown scenario {scenario!r}; expected one of {list(SCENARIOS)}")
     seconds = DEFAULT_SECONDS[scenario] if seconds is None else float(seconds)
     keys = rollout_keys(seed, indices)
-    ctrl = controller.default_params()
+    ctrl = controller.default_params(robot)
+    ranges = RandomRanges.for_robot(robot) if ranges is None else ranges
     n = len(indices)
     bcast = lambda tree: jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), tree)  # noqa: E731
     if scenario == "random":
         # patch centres are rotated with a matrix product: full float32 on every device
         with jax.default_matmul_precision(simulate.MATMUL_PRECISION):
-            g, t, noise, yaw0 = jax.vmap(lambda kk: _random_rollout(kk, ranges, seconds))(
+            g, t, noise, yaw0 = jax.vmap(lambda kk: _random_rollout(robot, kk, ranges, seconds))(
                 jax.vmap(lambda kk: jax.random.fold_in(kk, 1))(keys)
             )
         noise = jax.tree.map(lambda x: x * jnp.float32(noise_scale), noise)
         xy0 = jnp.zeros((n, 2), jnp.float32)
     else:
-        layout = _preset_layout(scenario)
+        layout = _preset_layout(robot, scenario)
         g, t = bcast(layout.gait), bcast(layout.terrain)
         noise = jax.vmap(
             lambda kk: sensors.sample_noise(
@@ -286,12 +310,16 @@ def sim_keys(seed: int, indices: np.ndarray) -> jax.Array:
 
 
 def uniform_ground(
-    gait_name: str, speed_mps: float, mu: float, n: int = 1
+    robot: Robot, gait_name: str, speed_mps: float, mu: float, n: int = 1, **gait_overrides
 ) -> simulate.RolloutParams:
-    """Rollouts on uniform ground without ice or noise (walking tests)."""
+    """Rollouts on uniform ground without ice or noise (walking tests).
+
+    ``gait_overrides`` replace fields of ``gait.default_params`` (e.g. a crawl
+    slot so long that no leg lifts: the robot stands).
+    """
     p = simulate.RolloutParams(
-        gait=gait.default_params(gait_name, speed_mps),
-        ctrl=controller.default_params(),
+        gait=gait.default_params(robot, gait_name, speed_mps, **gait_overrides),
+        ctrl=controller.default_params(robot),
         terrain=terrain.uniform(mu),
         noise=sensors.ideal(),
         init_xy_w=jnp.zeros(2, jnp.float32),

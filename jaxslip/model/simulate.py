@@ -1,4 +1,4 @@
-"""Batched HyQ rollouts in MuJoCo MJX: planner, controller, ice, sensors, labels.
+"""Batched rollouts of a robot in MuJoCo MJX: planner, controller, ice, sensors, labels.
 
 One rollout is ``lax.scan`` over ``step``, the closed loop: the planner gives
 desired feet, the controller computes torques from the true state, each foot
@@ -16,6 +16,10 @@ Everything recorded at step k refers to the same instant t_k: the state
 before the physics step, the torque applied during it, and the contact forces
 the solver found for it.
 
+The robot (``jaxslip.robots.Robot``) is the first, static argument of every
+function: its joint map (qpos, qvel and ctrl indices), limits, timestep and
+defaults are Python constants of the compiled program.
+
 Simulating a scenario into a dataset is ``jaxslip.generate``; nothing here
 writes files.
 """
@@ -29,12 +33,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from jaxslip import sharding
-from jaxslip.model import controller, gait, hyq, kinematics, labels, sensors, terrain
+from jaxslip import schema, sharding
+from jaxslip.model import controller, gait, kinematics, labels, sensors, terrain
 from jaxslip.model._mjx import mjx
+from jaxslip.robots.robot import Robot
 
-FALL_HEIGHT_M = 0.4
-FALL_ANGLE_RAD = 0.5
 # Every float32 matrix product of a rollout in full float32. JAX's default lets
 # an Ampere/Hopper GPU use TF32 (10-bit mantissa) in ``dot``: on the H100 most
 # trot rollouts then fell or diverged (experiments/results/gpu_estimator), and
@@ -65,31 +68,19 @@ class SimState(NamedTuple):
     contact: jax.Array  # (4,) bool, true foot contacts found by the last step
 
 
-class Record(NamedTuple):
-    """Per-step outputs of one rollout (names as in the dataset, SPEC §10)."""
-
-    q: jax.Array  # (12,) measured joint angles [rad]
-    qd: jax.Array  # (12,) measured joint velocities [rad/s]
-    tau: jax.Array  # (12,) measured joint torques [Nm]
-    q_des: jax.Array  # (12,) [rad]
-    qd_des: jax.Array  # (12,) [rad/s]
-    foot_pos_b: jax.Array  # (4, 3) from measured q [m]
-    foot_vel_b: jax.Array  # (4, 3) from measured q, qd [m/s]
-    foot_pos_des_b: jax.Array  # (4, 3) [m]
-    foot_vel_des_b: jax.Array  # (4, 3) [m/s]
-    imu_gyro_b: jax.Array  # (3,) [rad/s]
-    imu_acc_b: jax.Array  # (3,) [m/s^2]
-    gravity_b: jax.Array  # (3,) measured unit gravity direction in B
-    stance_planned: jax.Array  # (4,) bool
-    contact_true: jax.Array  # (4,) bool
-    contact_force_n: jax.Array  # (4,) true normal force [N]
-    foot_vel_w: jax.Array  # (4, 3) true contact-point velocity in W [m/s]
-    slip_label: jax.Array  # (4,) bool
-    foot_mu: jax.Array  # (4,) friction coefficient under each foot
-    base_pos_w: jax.Array  # (3,) true [m]
-    base_quat_w: jax.Array  # (4,) true (w, x, y, z)
-    base_vel_w: jax.Array  # (3,) true [m/s]
-
+#: Everything a rollout can record, in record order (names, shapes, frames and
+#: units: ``jaxslip.schema``).
+RECORD_KEYS = (
+    "q", "qd", "tau", "q_des", "qd_des", "foot_pos_b", "foot_vel_b", "foot_pos_des_b",
+    "foot_vel_des_b", "imu_gyro_b", "imu_acc_b", "gravity_b", "stance_planned",
+    "contact_true", "contact_force_n", "foot_vel_w", "slip_label", "foot_mu", "base_pos_w",
+    "base_quat_w", "base_vel_w",
+)  # fmt: skip
+#: Per-step outputs of one rollout (SPEC §10 names; one field per ``RECORD_KEYS``
+#: entry, shaped as ``jaxslip.schema.shape(name)``): measured sensors (with
+#: noise), the controller's targets, the truth and the labels.
+Record = NamedTuple("Record", [(k, jax.Array) for k in RECORD_KEYS])
+assert all(k in schema.ALL_KEYS for k in RECORD_KEYS)
 
 RECORD_FIELDS = Record._fields  # every field a rollout can record
 
@@ -97,8 +88,8 @@ RECORD_FIELDS = Record._fields  # every field a rollout can record
 class Raw(NamedTuple):
     """What the closed loop keeps of one step; ``records`` derives the ``Record`` from it."""
 
-    qpos: jax.Array  # (19,) true state before the step
-    qvel: jax.Array  # (18,)
+    qpos: jax.Array  # (nq,) true state before the step
+    qvel: jax.Array  # (nv,)
     actuator_force: jax.Array  # (12,) what the joint torque sensors read [Nm]
     base_acc_w: jax.Array  # (3,) trunk origin acceleration in W (qacc[:3]) [m/s^2]
     noise_key: jax.Array  # () PRNG key of this step's sensor noise
@@ -117,9 +108,9 @@ class _Ids(NamedTuple):
 
 
 @functools.cache
-def _ids() -> _Ids:
-    model = hyq.hyq_model()
-    foot_geoms = np.array([model.geom(g).id for g in hyq.FOOT_GEOMS])
+def _ids(robot: Robot) -> _Ids:
+    model = robot.mj_model()
+    foot_geoms = np.array([model.geom(g).id for g in robot.foot_geoms])
     # MJX's contact slots, in order; with only sphere-plane pairs there is one
     # collision group and one slot per foot. tests/test_simulate.py checks this
     # mapping against the geoms of the contacts after a real step.
@@ -127,7 +118,7 @@ def _ids() -> _Ids:
 
     groups = collision_driver._geom_groups(model)
     geom_pairs = [pair[:2] for group in groups.values() for pair in group]
-    ground = model.geom(hyq.GROUND_GEOM).id
+    ground = model.geom(robot.ground_geom).id
     contact_of_foot = []
     for g in foot_geoms:
         hits = [i for i, pair in enumerate(geom_pairs) if set(pair) == {g, ground}]
@@ -137,21 +128,41 @@ def _ids() -> _Ids:
     return _Ids(foot_geoms=foot_geoms, contact_of_foot=np.asarray(contact_of_foot))
 
 
-def make_model(model: mujoco.MjModel | None = None) -> mjx.Model:
-    """The MJX model the rollouts step (the shipped MJCF unless ``model`` is given).
+def make_model(robot: Robot, model: mujoco.MjModel | None = None) -> mjx.Model:
+    """The MJX model the rollouts step (the robot's MJCF unless ``model`` is given).
 
     MuJoCo's sensor stage is switched off (``mjDSBL_SENSOR``): the rollout
     reads the same quantities from the state instead (``imu_readings``), so
     MJX skips its sensor passes, among them the post-constraint RNE that the
     accelerometer needs. ``model`` itself is not changed.
     """
-    model = copy.copy(hyq.hyq_model() if model is None else model)
+    model = copy.copy(robot.mj_model() if model is None else model)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     return mjx.put_model(model)
 
 
+def _take(x: jax.Array, index: tuple[int, ...]) -> jax.Array:
+    """``x[..., index]``, as a slice where the indices are contiguous (every robot so far)."""
+    first = index[0]
+    if index == tuple(range(first, first + len(index))):
+        return x[..., first : first + len(index)]
+    return x[..., np.asarray(index)]
+
+
+def joints_of(robot: Robot, qpos: jax.Array, qvel: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(q, qd), each (..., 12) in jaxslip's joint order, from MuJoCo's qpos and qvel."""
+    return _take(qpos, robot.qpos_index), _take(qvel, robot.dof_index)
+
+
+def _ctrl(robot: Robot, tau: jax.Array, nu: int) -> jax.Array:
+    """MuJoCo's ctrl (nu,) of joint torques (12,) in jaxslip's order."""
+    if robot.actuator_index == tuple(range(nu)):
+        return tau
+    return jnp.zeros(nu, tau.dtype).at[np.asarray(robot.actuator_index)].set(tau)
+
+
 def imu_readings(
-    base_quat_w: jax.Array, base_angvel_b: jax.Array, base_acc_w: jax.Array
+    robot: Robot, base_quat_w: jax.Array, base_angvel_b: jax.Array, base_acc_w: jax.Array
 ) -> tuple[jax.Array, jax.Array]:
     """What the model's ``gyro`` and ``accelerometer`` at the IMU site read, from the state.
 
@@ -162,6 +173,7 @@ def imu_readings(
     check both against MuJoCo's sensors.
 
     Args:
+      robot: the robot (static).
       base_quat_w: (4,) trunk orientation (w, x, y, z).
       base_angvel_b: (3,) trunk angular velocity in B [rad/s].
       base_acc_w: (3,) acceleration of the trunk origin in W [m/s^2].
@@ -170,41 +182,51 @@ def imu_readings(
       (gyro_b (3,) [rad/s], acc_b (3,) specific force in B [m/s^2]).
     """
     rot = controller.quat_to_mat(base_quat_w)
-    gravity_w = jnp.asarray(_gravity_w(), base_acc_w.dtype)
+    gravity_w = jnp.asarray(_gravity_w(robot), base_acc_w.dtype)
     return base_angvel_b, rot.T @ (base_acc_w - gravity_w)
 
 
 @functools.cache
-def _gravity_w() -> np.ndarray:
+def _gravity_w(robot: Robot) -> np.ndarray:
     """(3,) the model's gravity in W [m/s^2]."""
-    return np.asarray(hyq.hyq_model().opt.gravity, np.float32)
+    return np.asarray(robot.mj_model().opt.gravity, np.float32)
 
 
-def initial_qpos(init_xy_w: jax.Array, init_yaw: jax.Array) -> jax.Array:
+def initial_qpos(robot: Robot, init_xy_w: jax.Array, init_yaw: jax.Array) -> jax.Array:
     """Nominal standing pose, feet touching the ground, at a position and heading."""
     half = 0.5 * init_yaw
     quat = jnp.array([jnp.cos(half), 0.0, 0.0, jnp.sin(half)])
     # feet 0.5 mm into the ground: in contact in float32 too (a foot exactly at
     # dist 0 rounds to either side), too little to kick the legs out
-    z = hyq.nominal_base_height() - INITIAL_PENETRATION_M
+    z = robot.nominal_height_m - INITIAL_PENETRATION_M
     base = jnp.concatenate([init_xy_w, jnp.array([z])])
-    return jnp.concatenate([base, quat, jnp.asarray(hyq.Q_NOMINAL, jnp.float32)])
+    q = jnp.asarray(robot.q_nominal, jnp.float32)
+    if robot.qpos_index == tuple(range(7, 19)) and _nq(robot) == 19:
+        return jnp.concatenate([base, quat, q])
+    qpos0 = jnp.asarray(robot.mj_model().qpos0, jnp.float32)
+    qpos = qpos0.at[:3].set(base).at[3:7].set(quat)
+    return qpos.at[np.asarray(robot.qpos_index)].set(q)
 
 
 @functools.cache
-def _standing_data() -> mjx.Data:
+def _nq(robot: Robot) -> int:
+    return int(robot.mj_model().nq)
+
+
+@functools.cache
+def _standing_data(robot: Robot) -> mjx.Data:
     """MJX data of the nominal standing pose at the origin, after C ``mj_forward``."""
-    model = hyq.hyq_model()
+    model = robot.mj_model()
     data = mujoco.MjData(model)
     # concrete values even when first called inside a jit trace (the result is
     # cached; a cached tracer would leak into later traces)
     with jax.ensure_compile_time_eval():
-        data.qpos[:] = np.asarray(initial_qpos(jnp.zeros(2), jnp.float32(0.0)))
+        data.qpos[:] = np.asarray(initial_qpos(robot, jnp.zeros(2), jnp.float32(0.0)))
         mujoco.mj_forward(model, data)
         return mjx.put_data(model, data)
 
 
-def init(mx: mjx.Model, params: RolloutParams, key: jax.Array) -> SimState:
+def init(robot: Robot, mx: mjx.Model, params: RolloutParams, key: jax.Array) -> SimState:
     """Start state of one rollout: standing still, feet on the ground.
 
     The data comes from C MuJoCo's ``mj_forward`` at the origin (no MJX
@@ -214,73 +236,80 @@ def init(mx: mjx.Model, params: RolloutParams, key: jax.Array) -> SimState:
     others are recomputed by the first ``mjx.step``.
     """
     del mx
-    data = _standing_data()
-    data = data.replace(qpos=initial_qpos(params.init_xy_w, params.init_yaw))
+    data = _standing_data(robot)
+    data = data.replace(qpos=initial_qpos(robot, params.init_xy_w, params.init_yaw))
     return SimState(
         data=data,
-        ctrl=controller.init_state(jnp.asarray(hyq.Q_NOMINAL, jnp.float32)),
+        ctrl=controller.init_state(jnp.asarray(robot.q_nominal, jnp.float32)),
         key=key,
         step=jnp.array(0, jnp.int32),
         contact=jnp.ones(4, bool),
     )
 
 
-def _robot_state(data: mjx.Data, contact: jax.Array) -> controller.RobotState:
+def _robot_state(robot: Robot, data: mjx.Data, contact: jax.Array) -> controller.RobotState:
+    q, qd = joints_of(robot, data.qpos, data.qvel)
     return controller.RobotState(
         base_pos_w=data.qpos[:3],
         base_quat_w=data.qpos[3:7],
         base_vel_w=data.qvel[:3],
         base_angvel_b=data.qvel[3:6],
-        q=data.qpos[7:],
-        qd=data.qvel[6:],
-        bias_legs=data.qfrc_bias[6:],
+        q=q,
+        qd=qd,
+        bias_legs=_take(data.qfrc_bias, robot.dof_index),
         contact=contact,
     )
 
 
-def _upright(quat: jax.Array, height: jax.Array) -> jax.Array:
+def _upright(robot: Robot, quat: jax.Array, height: jax.Array) -> jax.Array:
     w, x, y, z = quat
     roll = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
+    d = robot.defaults
     return (
-        (height > FALL_HEIGHT_M)
-        & (jnp.abs(roll) < FALL_ANGLE_RAD)
-        & (jnp.abs(pitch) < FALL_ANGLE_RAD)
+        (height > d.fall_height_m)
+        & (jnp.abs(roll) < d.fall_angle_rad)
+        & (jnp.abs(pitch) < d.fall_angle_rad)
     )
 
 
-def step(mx: mjx.Model, params: RolloutParams, state: SimState) -> tuple[SimState, Raw]:
-    """Advances one rollout by one 1 ms physics step: the closed loop only.
+def step(
+    robot: Robot, mx: mjx.Model, params: RolloutParams, state: SimState
+) -> tuple[SimState, Raw]:
+    """Advances one rollout by one physics step (the robot's timestep): the closed loop only.
 
     Its parts run under ``jax.named_scope`` (planner, controller, friction,
     physics), so a profile can tell them apart (``benchmarks/bench_simulate.py``);
     its matrix products in full float32 (``MATMUL_PRECISION``).
     """
     with jax.default_matmul_precision(MATMUL_PRECISION):
-        return _step(mx, params, state)
+        return _step(robot, mx, params, state)
 
 
-def _step(mx: mjx.Model, params: RolloutParams, state: SimState) -> tuple[SimState, Raw]:
+def _step(
+    robot: Robot, mx: mjx.Model, params: RolloutParams, state: SimState
+) -> tuple[SimState, Raw]:
     """``step`` under the caller's matmul precision."""
-    ids = _ids()
+    ids = _ids(robot)
     data = state.data
     t = state.step.astype(jnp.float32) * mx.opt.timestep
-    robot = _robot_state(data, state.contact)
+    truth = _robot_state(robot, data, state.contact)
     with jax.named_scope("planner"):
-        ref = gait.gait_reference(params.gait, t)
+        ref = gait.gait_reference(robot, params.gait, t)
     with jax.named_scope("controller"):
-        kin = kinematics.leg_kinematics(robot.q)  # shared by the controller and the friction
+        kin = kinematics.leg_kinematics(robot, truth.q)  # shared by the controller and friction
         ctrl_state, cmd = controller.control(
-            params.ctrl, state.ctrl, robot, ref, params.gait.base_height_m, kin
+            robot, params.ctrl, state.ctrl, truth, ref, params.gait.base_height_m, kin
         )
 
     with jax.named_scope("friction"):  # under each foot, from the patch map
-        rot = controller.quat_to_mat(robot.base_quat_w)
-        feet_w = robot.base_pos_w + kin.foot_pos @ rot.T
+        rot = controller.quat_to_mat(truth.base_quat_w)
+        feet_w = truth.base_pos_w + kin.foot_pos @ rot.T
         mu_feet = terrain.friction_at(params.terrain, feet_w[:, :2])
         friction = mx.geom_friction.at[ids.foot_geoms, 0].set(mu_feet)
     with jax.named_scope("physics"):
-        new_data = mjx.step(mx.replace(geom_friction=friction), data.replace(ctrl=cmd.tau))
+        ctrl = _ctrl(robot, cmd.tau, data.ctrl.shape[-1])
+        new_data = mjx.step(mx.replace(geom_friction=friction), data.replace(ctrl=ctrl))
 
     # true normal force of each foot at t_k (from the solve of this step)
     efc_adr = new_data._impl.contact.efc_address[ids.contact_of_foot]
@@ -292,7 +321,7 @@ def _step(mx: mjx.Model, params: RolloutParams, state: SimState) -> tuple[SimSta
     raw = Raw(
         qpos=data.qpos,
         qvel=data.qvel,
-        actuator_force=new_data.actuator_force,  # at t_k, as qacc
+        actuator_force=_take(new_data.actuator_force, robot.actuator_index),  # at t_k, as qacc
         base_acc_w=new_data.qacc[:3],
         noise_key=key_noise,
         q_des=cmd.q_des,
@@ -308,13 +337,13 @@ def _step(mx: mjx.Model, params: RolloutParams, state: SimState) -> tuple[SimSta
         ctrl=ctrl_state,
         key=key,
         step=state.step + 1,
-        contact=labels.contact_labels(normal),
+        contact=labels.contact_labels(normal, robot.defaults.label_contact_min_n),
     )
     return new_state, raw
 
 
 def record(
-    noise: sensors.SensorNoise, raw: Raw, v_slip: float = labels.V_SLIP_MPS
+    robot: Robot, noise: sensors.SensorNoise, raw: Raw, v_slip: float = labels.V_SLIP_MPS
 ) -> tuple[Record, jax.Array]:
     """The ``Record`` of one step from its ``Raw``, and whether the robot was fine.
 
@@ -323,23 +352,26 @@ def record(
     contact force and contact-point velocity (SPEC §8).
 
     Args:
+      robot: the robot (static).
       noise: the rollout's sensor noise.
       raw: one step's raw quantities.
       v_slip: label threshold [m/s].
 
     Returns:
       (record, ok): ok () bool is False once the robot fell (trunk below
-      ``FALL_HEIGHT_M`` or roll/pitch beyond ``FALL_ANGLE_RAD``) or diverged
+      the robot's ``fall_height_m`` or roll/pitch beyond its ``fall_angle_rad``) or diverged
       (non-finite trunk position or joint reading).
     """
     base_pos, quat = raw.qpos[:3], raw.qpos[3:7]
     base_vel, angvel_b = raw.qvel[:3], raw.qvel[3:6]
-    q, qd = raw.qpos[7:], raw.qvel[6:]  # the joint encoders read the joints
-    kin = kinematics.leg_kinematics(q)
-    foot_vel_w = labels.contact_point_velocities_w(quat, base_vel, angvel_b, q, qd, kin)
-    contact, slip = labels.slip_labels(raw.contact_force_n, foot_vel_w, v_slip)
+    q, qd = joints_of(robot, raw.qpos, raw.qvel)  # the joint encoders read the joints
+    kin = kinematics.leg_kinematics(robot, q)
+    foot_vel_w = labels.contact_point_velocities_w(robot, quat, base_vel, angvel_b, q, qd, kin)
+    contact, slip = labels.slip_labels(
+        raw.contact_force_n, foot_vel_w, robot.defaults.label_contact_min_n, v_slip
+    )
     rot = controller.quat_to_mat(quat)
-    gyro_b, acc_b = imu_readings(quat, angvel_b, raw.base_acc_w)
+    gyro_b, acc_b = imu_readings(robot, quat, angvel_b, raw.base_acc_w)
     meas = sensors.measure(
         raw.noise_key,
         noise,
@@ -350,7 +382,7 @@ def record(
         acc_b=acc_b,
         gravity_b=rot.T @ jnp.array([0.0, 0.0, -1.0]),
     )
-    kin_meas = kinematics.leg_kinematics(meas.q)
+    kin_meas = kinematics.leg_kinematics(robot, meas.q)
     rec = Record(
         q=meas.q,
         qd=meas.qd,
@@ -358,7 +390,7 @@ def record(
         q_des=raw.q_des,
         qd_des=raw.qd_des,
         foot_pos_b=kin_meas.foot_pos,
-        foot_vel_b=kinematics.foot_velocities(meas.q, meas.qd, kin_meas),
+        foot_vel_b=kinematics.foot_velocities(robot, meas.q, meas.qd, kin_meas),
         foot_pos_des_b=raw.foot_pos_des_b,
         foot_vel_des_b=raw.foot_vel_des_b,
         imu_gyro_b=meas.imu_gyro_b,
@@ -375,7 +407,7 @@ def record(
         base_vel_w=base_vel,
     )
     ok = (
-        _upright(quat, base_pos[2])
+        _upright(robot, quat, base_pos[2])
         & jnp.all(jnp.isfinite(base_pos))
         & jnp.all(jnp.isfinite(meas.q))
     )
@@ -391,6 +423,7 @@ def _check_fields(fields) -> tuple[str, ...]:
 
 
 def run_chunk(
+    robot: Robot,
     mx: mjx.Model,
     params: RolloutParams,
     state: SimState,
@@ -401,6 +434,7 @@ def run_chunk(
     """``n_steps`` steps of one rollout.
 
     Args:
+      robot: the robot (static).
       mx: MJX model.
       params: the rollout's parameters.
       state: its state.
@@ -414,16 +448,17 @@ def run_chunk(
     """
 
     def body(s, _):
-        return step(mx, params, s)
+        return step(robot, mx, params, s)
 
     state, raw = jax.lax.scan(body, state, None, length=n_steps)
     with jax.named_scope("record"), jax.default_matmul_precision(MATMUL_PRECISION):
-        rec, ok = jax.vmap(record, in_axes=(None, 0, None))(params.noise, raw, v_slip)
+        rec, ok = jax.vmap(record, in_axes=(None, None, 0, None))(robot, params.noise, raw, v_slip)
     return state, {f: getattr(rec, f) for f in fields}, ok
 
 
-@functools.partial(jax.jit, static_argnames=("n_steps", "v_slip", "fields"))
+@functools.partial(jax.jit, static_argnames=("robot", "n_steps", "v_slip", "fields"))
 def run_chunk_batch(
+    robot: Robot,
     mx: mjx.Model,
     params: RolloutParams,
     state: SimState,
@@ -432,18 +467,19 @@ def run_chunk_batch(
     fields: tuple[str, ...] = RECORD_FIELDS,
 ) -> tuple[SimState, dict[str, jax.Array], jax.Array]:
     """``run_chunk`` vmapped over a leading rollout axis of params and state."""
-    return jax.vmap(run_chunk, in_axes=(None, 0, 0, None, None, None))(
-        mx, params, state, n_steps, v_slip, _check_fields(fields)
+    return jax.vmap(run_chunk, in_axes=(None, None, 0, 0, None, None, None))(
+        robot, mx, params, state, n_steps, v_slip, _check_fields(fields)
     )
 
 
-@jax.jit
-def init_batch(mx: mjx.Model, params: RolloutParams, keys: jax.Array) -> SimState:
+@functools.partial(jax.jit, static_argnames=("robot",))
+def init_batch(robot: Robot, mx: mjx.Model, params: RolloutParams, keys: jax.Array) -> SimState:
     """``init`` vmapped over a leading rollout axis."""
-    return jax.vmap(init, in_axes=(None, 0, 0))(mx, params, keys)
+    return jax.vmap(init, in_axes=(None, None, 0, 0))(robot, mx, params, keys)
 
 
 def simulate_batch(
+    robot: Robot,
     mx: mjx.Model,
     params: RolloutParams,
     keys: jax.Array,
@@ -473,10 +509,11 @@ def simulate_batch(
     that size fixed (one chunk per device).
 
     Args:
-      mx: MJX model.
+      robot: the robot (static).
+      mx: MJX model (``make_model(robot)``).
       params: RolloutParams with a leading batch axis B.
       keys: (B,) PRNG keys for the per-step sensor noise.
-      n_steps: steps per rollout (1 ms each).
+      n_steps: steps per rollout (``robot.timestep_s`` each).
       chunk_steps: steps per compiled chunk.
       v_slip: label threshold [m/s].
       on_chunk: optional callback ``on_chunk(steps_done)`` for progress.
@@ -497,7 +534,7 @@ def simulate_batch(
     # commit every leaf to the mesh, and put the state back there after each
     # chunk: other placements (uncommitted constants from init, the shardings
     # XLA picks for the outputs) would make the next chunk call recompile
-    state = sharding.shard_rollouts(init_batch(mx, params, keys), mesh)
+    state = sharding.shard_rollouts(init_batch(robot, mx, params, keys), mesh)
     out: dict[str, np.ndarray] = {}
     ok_all = np.ones(n, bool)
 
@@ -515,7 +552,7 @@ def simulate_batch(
 
     pending = None
     for first in range(0, n_steps, chunk_steps):
-        state, rec, ok = run_chunk_batch(mx, params, state, chunk_steps, v_slip, fields)
+        state, rec, ok = run_chunk_batch(robot, mx, params, state, chunk_steps, v_slip, fields)
         state = sharding.shard_rollouts(state, mesh)
         # start this chunk's copy to the host now, queued before the next chunk's
         # kernels, so that collecting it later does not wait for that chunk
@@ -527,5 +564,5 @@ def simulate_batch(
     if pending is not None:
         collect(pending)
     out["valid"] = ok_all
-    out["t"] = np.arange(n_steps) * hyq.TIMESTEP_S
+    out["t"] = np.arange(n_steps) * robot.timestep_s
     return out

@@ -15,11 +15,10 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from jaxslip import data, logs
+from jaxslip import data, robots, schema
 from jaxslip.errors import InputError
 
 CONTACT_SOURCES = ("estimated", "true", "planned")
-DEFAULT_CONTACT_F_MIN = 50.0  # [N], SPEC §10 example value
 GAITS = ("crawl", "trot")
 _CONTACT_KEYS = {
     "estimated": ("q", "qd", "tau", "gravity_b"),
@@ -70,6 +69,9 @@ class Loaded(NamedTuple):
       contact_source: how ``batch.log["contact"]`` was obtained.
       factors: per-rollout scenario factors (``rollout_factors``).
       extra: the ``extra_keys`` arrays of the valid rollouts.
+      robot: the robot of the rollouts (``robot_of_manifest``): its kinematics
+        and contact model; the exported config records it.
+      contact_f_min: F_min [N] the contact input was estimated with.
     """
 
     batch: Batch
@@ -79,16 +81,24 @@ class Loaded(NamedTuple):
     contact_source: str
     factors: dict
     extra: dict
+    robot: robots.Robot
+    contact_f_min: float
 
 
 # per-sample shapes of the dataset arrays (after the (N, T) axes)
-SHAPES = {
-    **{k: (4, 3) for k in (*logs.FOOT_KEYS, "foot_vel_w")},
-    **{k: (4,) for k in ("contact_true", "slip_label", "foot_mu", "stance_planned")},
-    **{k: (12,) for k in ("q", "qd", "tau")},
-    **{k: (3,) for k in ("gravity_b", *logs.IMU_KEYS, "base_vel_w")},
-    "base_quat_w": (4,),
-}
+SHAPES = {k: key.shape for k, key in schema.ALL_KEYS.items()}
+
+
+def robot_of_manifest(manifest: dict, source: str = "dataset") -> robots.Robot:
+    """The robot a dataset was simulated with (its manifest's ``robot``).
+
+    A dataset records the runtime part of its robot (``Robot.to_config``), so
+    reading it needs no MuJoCo; datasets written before robots were recorded
+    are of ``robots.DEFAULT`` (HyQ, the only robot then).
+    """
+    if "robot" in manifest:
+        return robots.from_config(manifest["robot"], source)
+    return robots.load(robots.DEFAULT)
 
 
 def _check_shapes(arrays: dict, source: str, n: int, t_len: int) -> None:
@@ -108,10 +118,13 @@ def _check_finite(valid_arrays: dict, source: str) -> None:
             raise InputError(source, key, "NaN or inf in a valid rollout")
 
 
-def estimate_contact(q, qd, tau, gravity_b, f_min: float, chunk: int | None = None) -> np.ndarray:
+def estimate_contact(
+    robot: robots.Robot, q, qd, tau, gravity_b, f_min: float, chunk: int | None = None
+) -> np.ndarray:
     """Contact α from joint torques (SPEC §3) via ``jaxslip.model.contact``, chunked over rollouts.
 
     Args:
+      robot: the robot (its chain and gravity).
       q: (N, T, 12) joint angles [rad].
       qd: (N, T, 12) joint velocities [rad/s].
       tau: (N, T, 12) joint torques [Nm].
@@ -126,11 +139,11 @@ def estimate_contact(q, qd, tau, gravity_b, f_min: float, chunk: int | None = No
 
     if chunk is None:
         chunk = 4 if jax.default_backend() == "cpu" else 256
-    fn = jax.jit(contact_model.estimate_contact, static_argnames=("f_min",))
+    fn = jax.jit(contact_model.estimate_contact, static_argnames=("robot", "f_min"))
     out = []
     for i in range(0, q.shape[0], chunk):
         s = slice(i, i + chunk)
-        out.append(np.asarray(fn(q[s], qd[s], tau[s], gravity_b[s], f_min=float(f_min))[1]))
+        out.append(np.asarray(fn(robot, q[s], qd[s], tau[s], gravity_b[s], f_min=float(f_min))[1]))
     return np.concatenate(out, axis=0) if out else np.zeros(q.shape[:2] + (4,), bool)
 
 
@@ -174,14 +187,15 @@ def from_arrays(
     arrays: dict,
     inputs: Iterable[str],
     contact_source: str = "estimated",
-    contact_f_min: float = DEFAULT_CONTACT_F_MIN,
+    contact_f_min: float | None = None,
     extra_keys: tuple[str, ...] = (),
     manifest: dict | None = None,
     source: str = "dataset",
 ) -> Loaded:
     """``Loaded`` from a dict of dataset arrays (``jaxslip.data.load_rollouts``' layout).
 
-    Used by ``load`` and by pipelines that simulate in memory.
+    Used by ``load`` and by pipelines that simulate in memory. The robot is the
+    manifest's (``robot_of_manifest``); ``contact_f_min`` None: the robot's default.
 
     Raises:
       InputError: a missing or malformed array (naming ``source`` and the
@@ -204,9 +218,12 @@ def from_arrays(
     if not valid.all():
         arrays = {k: (v if k == "t" else v[valid]) for k, v in arrays.items()}
     _check_finite(arrays, source)
+    robot = robot_of_manifest(manifest or {}, source)
+    if contact_f_min is None:
+        contact_f_min = robot.contact_f_min_n
     if contact_source == "estimated":
         contact = estimate_contact(
-            arrays["q"], arrays["qd"], arrays["tau"], arrays["gravity_b"], contact_f_min
+            robot, arrays["q"], arrays["qd"], arrays["tau"], arrays["gravity_b"], contact_f_min
         )
     elif contact_source == "true":
         contact = arrays["contact_true"].astype(bool)
@@ -228,6 +245,8 @@ def from_arrays(
         contact_source=contact_source,
         factors=rollout_factors(arrays),
         extra={k: arrays[k] for k in extra_keys},
+        robot=robot,
+        contact_f_min=float(contact_f_min),
     )
 
 
@@ -239,9 +258,9 @@ def _needed(inputs, contact_source, extra_keys) -> list[str]:
 
 def load(
     directory: data.Source,
-    inputs: Iterable[str] = logs.FOOT_KEYS,
+    inputs: Iterable[str] = schema.FOOT_KEYS,
     contact_source: str = "estimated",
-    contact_f_min: float = DEFAULT_CONTACT_F_MIN,
+    contact_f_min: float | None = None,
     extra_keys: tuple[str, ...] = (),
 ) -> Loaded:
     """Loads a dataset's valid rollouts as a ``Batch``.
@@ -254,7 +273,7 @@ def load(
       contact_source: the detector's contact input: ``"estimated"`` from
         torques (SPEC §3, the default: what a robot has), ``"true"``
         (simulator contact) or ``"planned"`` (the gait's stance phase).
-      contact_f_min: F_min [N] for the estimate.
+      contact_f_min: F_min [N] for the estimate (None: the dataset robot's default).
       extra_keys: further arrays to load (returned in ``Loaded.extra``).
 
     Returns:

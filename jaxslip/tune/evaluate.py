@@ -19,7 +19,7 @@ import numpy as np
 from jaxslip import estimate, rotations
 from jaxslip.detect import core, metrics, runtime
 from jaxslip.errors import InputError
-from jaxslip.model.hyq import LEGS
+from jaxslip.schema import LEGS
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.dataset import Batch
 from jaxslip.tune.tuner import bucket_size, pad_rollouts, to_float64

@@ -74,7 +74,7 @@ def tune_dataset(
     report_dir: str | None = None,
     config: tuner.TunerConfig | None = None,
     contact_source: str = "estimated",
-    contact_f_min: float = dataset.DEFAULT_CONTACT_F_MIN,
+    contact_f_min: float | None = None,
     val_fraction: float = 0.25,
     split_seed: int = 0,
     init=None,
@@ -94,7 +94,8 @@ def tune_dataset(
       report_dir: report directory, or None.
       config: tuner settings (its seed draws the minibatches); default ``TunerConfig()``.
       contact_source: detector contact input (``dataset.CONTACT_SOURCES``).
-      contact_f_min: F_min [N] of the contact estimate (written to the config).
+      contact_f_min: F_min [N] of the contact estimate (written to the config);
+        None: the dataset robot's default (``Robot.contact_f_min_n``).
       val_fraction: share of valid rollouts held out for validation.
       split_seed: seed of the train/validation split.
       init: starting parameters (default: the detector's defaults; for the
@@ -126,6 +127,7 @@ def tune_dataset(
         inputs += [k for k in report.reference_inputs() if k not in inputs and k in available]
     loaded = _load(data_dir, inputs, contact_source, contact_f_min)
     loaded = dataset.select_gait(loaded, gait, _name(data_dir))
+    contact_f_min, robot = loaded.contact_f_min, loaded.robot
     n = dataset.n_rollouts(loaded.batch)
     tr, va = dataset.split_rollouts(n, val_fraction, split_seed)
     train, val = take(loaded.batch, tr), take(loaded.batch, va)
@@ -142,6 +144,7 @@ def tune_dataset(
             "detector": det.name,
             "data": {
                 **_data_record(data_dir, manifest),
+                "robot": robot.ref,
                 "valid_rollouts": int(n),
                 "invalid_rollouts": loaded.n_invalid,
                 "contact_source": contact_source,
@@ -176,7 +179,7 @@ def tune_dataset(
             "device": data.device_info(mesh),
         }
     )
-    cfg = tuner.to_config(det, params, contact_f_min, provenance)
+    cfg = tuner.to_config(det, params, contact_f_min, provenance, robot)
     val_metrics = evaluate.evaluate_config(cfg, val)  # float64, as the runtime runs it
     provenance["validation_metrics"] = _sanitize(
         {k: v for k, v in val_metrics.items() if k != "per_leg"}
@@ -186,7 +189,7 @@ def tune_dataset(
         "tune": t_tuned - t_loaded,
         "calibrate_and_validate": time.perf_counter() - t_tuned,
     }
-    cfg = tuner.to_config(det, params, contact_f_min, provenance)
+    cfg = tuner.to_config(det, params, contact_f_min, provenance, robot)
     runtime.save_config(cfg, out_path)
     summary = {
         "data": _name(data_dir),
@@ -215,6 +218,7 @@ def evaluate_dataset(
     eps_v_mode: str = "config",
     contact_source="estimated",
     gait: str | None = None,
+    allow_robot_mismatch: bool = False,
 ) -> dict:
     """SPEC §9 metrics of a config on a dataset's valid rollouts (``jaxslip evaluate``).
 
@@ -225,6 +229,8 @@ def evaluate_dataset(
         ``"percentile"`` (recalibrated on each rollout, the thesis's offline way).
       contact_source: detector contact input (``dataset.CONTACT_SOURCES``).
       gait: evaluate this gait's rollouts only (None: all).
+      allow_robot_mismatch: run a config on a dataset of another robot
+        (refused otherwise, ``runtime.check_dataset_robot``).
 
     Returns:
       dict with the pooled metrics at top level, ``per_leg`` {LF, RF, LH, RH},
@@ -238,6 +244,7 @@ def evaluate_dataset(
     inputs = tuple(dict.fromkeys((*cfg.det.inputs, "imu_gyro_b"))) if base_vel else cfg.det.inputs
     truth = evaluate.TRUTH_KEYS if base_vel else ()
     loaded = _load(data_dir, inputs, contact_source, cfg.contact_f_min, truth)
+    runtime.check_dataset_robot(cfg, loaded.robot, _name(data_dir), allow_robot_mismatch)
     loaded = dataset.select_gait(loaded, gait, _name(data_dir))
     out = evaluate.evaluate_config(cfg, loaded.batch, CALIBRATION_OF_MODE[eps_v_mode])
     if base_vel:
@@ -252,6 +259,7 @@ def evaluate_dataset(
         contact_source=contact_source,
         config=str(config_path),
         data=_name(data_dir),
+        robot=loaded.robot.ref,
     )
     return _sanitize(out)
 
@@ -268,6 +276,7 @@ def sweep_dataset(
     on_block: Callable[[int, int], None] | None = None,
     devices: sharding.Devices = None,
     detector: str | None = None,
+    allow_robot_mismatch: bool = False,
 ) -> pathlib.Path:
     """Resumable sweep of a detector's hard form on a dataset (``jaxslip sweep``), with heatmaps.
 
@@ -287,6 +296,7 @@ def sweep_dataset(
         local devices) the rollouts are split over; recorded per run in
         ``OUT/provenance.json``.
       detector: the detector to sweep (default: the config's, else "thesis").
+      allow_robot_mismatch: sweep a config on a dataset of another robot.
 
     Returns:
       Path of ``results.csv``.
@@ -307,8 +317,10 @@ def sweep_dataset(
         if driving:
             raise InputError("sweep", driving[0], "cannot sweep a field that sets calibrated "
                              "thresholds with --eps-v-mode config")  # fmt: skip
-    f_min = cfg.contact_f_min if cfg else dataset.DEFAULT_CONTACT_F_MIN
+    f_min = cfg.contact_f_min if cfg else None
     loaded = dataset.load(data_dir, det.inputs, contact_source, f_min)
+    if cfg is not None:
+        runtime.check_dataset_robot(cfg, loaded.robot, str(data_dir), allow_robot_mismatch)
     g = sweep.parameter_grid(det, base, **values)
     bins = sweep.factor_bins(loaded.factors, factors)
     identity = {
@@ -316,6 +328,7 @@ def sweep_dataset(
         "rollouts": loaded.rollout_index.tolist(),
         "contact_source": contact_source,
         "config": str(config_path) if config_path else None,
+        "robot": loaded.robot.ref,
     }
     provenance = {"tool": "jaxslip sweep", "versions": data.versions(),
                   "device": data.device_info(mesh)}  # fmt: skip

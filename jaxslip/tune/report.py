@@ -87,9 +87,10 @@ def grid_search(
     }
 
 
-def _pooled_config(det: core.Detector, params, train: Batch, f_min: float) -> runtime.Config:
+def _pooled_config(det: core.Detector, params, train: Batch, f_min: float,
+                   robot=None) -> runtime.Config:  # fmt: skip
     """The config of ``params`` with calibrated fields from ``train`` (float64), as exported."""
-    return tuner.to_config(det, tuner.calibrate_float64(det, params, train), f_min, {})
+    return tuner.to_config(det, tuner.calibrate_float64(det, params, train), f_min, {}, robot)
 
 
 def compare(
@@ -129,7 +130,7 @@ def compare(
         gs = grid_search(det, result.params, train, val, grid, mesh=mesh)
         g = sweep.parameter_grid(det, result.params, **grid)
         best = sweep.point_params(g, g.points[gs["best"]])
-        cfg = _pooled_config(det, best, train, f_min)
+        cfg = _pooled_config(det, best, train, f_min, config.robot)
         methods["grid search best (by val F1)"] = evaluate.evaluate_config(cfg, val)
         out["grid"] = {
             "n_points": gs["n_points"],

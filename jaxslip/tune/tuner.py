@@ -497,17 +497,16 @@ def calibrate_float64(det: core.Detector, params, train: Batch):
         return jax.device_get(out)
 
 
-def to_config(det: core.Detector, params, contact_f_min: float, provenance: dict) -> runtime.Config:
-    """The SPEC §12 config (schema 2) of tuned parameters, validated.
+def to_config(
+    det: core.Detector, params, contact_f_min: float, provenance: dict, robot=None
+) -> runtime.Config:
+    """The tuned parameters as a validated runtime ``Config`` (SPEC §12).
 
     Args:
       det: the detector.
-      params: tuned and calibrated parameters (``calibrate_float64``).
+      params: its (calibrated) parameters.
       contact_f_min: F_min [N] the contact input was estimated with.
-      provenance: record of data, seeds, metrics and versions.
-
-    Raises:
-      InputError: a value the runtime would not accept (e.g. ε_v not finite
-        because a leg never touched the ground in the training data).
+      provenance: record of data, seeds, settings and metrics.
+      robot: the robot of the training data (recorded in the config).
     """
-    return runtime.make_config(det, params, contact_f_min, provenance)
+    return runtime.make_config(det, params, contact_f_min, provenance, robot)

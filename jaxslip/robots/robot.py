@@ -1,0 +1,1072 @@
+"""The robot as a value (SPEC §13): an MJCF and a small spec, read once into plain data.
+
+A ``Robot`` holds everything robot-specific that jaxslip needs: the MJCF text
+(with only the four foot spheres colliding with the ground), the map from the
+robot's joint, foot and trunk names to jaxslip's order (legs LF, RF, LH, RH;
+per leg hip abduction, hip flexion, knee), the nominal pose, limits, timestep,
+mass, centre of mass and inertia, the nominal trunk height, each leg's kinematic
+chain as plain arrays (``Chain``), and the per-robot defaults (controller gains,
+gait ranges, contact thresholds; ``Defaults``) derived from mass, inertia and leg
+length by one formula (``derive_defaults``), which the spec may override.
+
+A robot is frozen and hashable (by its digest, a hash of its MJCF and spec), so
+it is a static argument under ``jax.jit``; code never branches on its name.
+Everything numeric is read from MuJoCo once, in ``from_spec`` (the only place
+that imports ``mujoco``); a robot read back from a config (``from_config``) has
+no MJCF and serves the runtime (kinematics, contact from torques), which runs
+without MuJoCo.
+
+A spec is a TOML (or JSON) file::
+
+    name = "go1"
+    mjcf = "go1.xml"          # relative to the spec file
+    trunk = "trunk"           # the body with the free joint (frame B)
+    ground = "ground"         # the ground plane geom (added if absent)
+    [legs.LF]                 # also RF, LH, RH: jaxslip's legs
+    joints = ["FL_hip_joint", "FL_thigh_joint", "FL_calf_joint"]
+    foot = "FL_foot"          # site at the foot sphere's centre
+    foot_geom = "FL_foot"     # optional: the sphere geom (default: the site's name)
+    nominal = [0.0, 0.9, -1.8]
+    [defaults]                # optional overrides of ``Defaults`` fields
+    kp_joint = 30.0
+    [physics]                 # optional: solver options (defaults: PHYSICS)
+    timestep = 0.001
+"""
+
+import dataclasses
+import functools
+import hashlib
+import json
+import math
+import os
+import pathlib
+import tomllib
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from jaxslip import rotations, schema
+from jaxslip.errors import InputError
+
+#: The folder of the shipped robots, one sub-folder with a ``robot.toml`` each.
+SHIPPED_DIR = pathlib.Path(__file__).resolve().parent
+SPEC_NAME = "robot.toml"
+#: Solver options every robot is simulated with unless its spec says otherwise
+#: (BENCHMARKS.md "Solver settings": 4 x 8 is where the labels stop depending on the solver).
+PHYSICS = {
+    "timestep": 0.001,
+    "cone": "elliptic",
+    "integrator": "Euler",
+    "solver": "Newton",
+    "iterations": 4,
+    "ls_iterations": 8,
+    "impratio": 1.0,
+}
+_SPEC_FIELDS = ("name", "mjcf", "trunk", "ground", "legs", "defaults", "physics")
+_LEG_FIELDS = ("joints", "foot", "foot_geom", "nominal")
+
+
+class Chain(NamedTuple):
+    """The four legs' serial chains (numpy float64), each trunk -> 3 links -> foot.
+
+    Link k's frame sits at joint k's anchor with its body's axes; angles are
+    the joints' (rotation about ``joint_axis`` by q from the pose q = 0).
+
+    Attributes:
+      body_pos: (4, 3, 3) origin of link k's frame in link k-1's (link -1: B) [m].
+      body_rot: (4, 3, 3, 3) orientation of link k's frame in link k-1's at q = 0.
+      joint_axis: (4, 3, 3) joint k's axis in link k's frame (unit).
+      foot_pos: (4, 3) the foot sphere's centre in link 2's frame [m].
+      mass: (4, 3) link masses [kg].
+      com: (4, 3, 3) link centres of mass in the link frame [m].
+      inertia: (4, 3, 3, 3) link inertia about its COM in the link frame [kg m^2].
+    """
+
+    body_pos: np.ndarray
+    body_rot: np.ndarray
+    joint_axis: np.ndarray
+    foot_pos: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Defaults:
+    """Per-robot defaults of the simulator, the controller, the gaits and the contact model.
+
+    Every field is derived from the robot by ``derive_defaults`` (mass m, leg
+    length L, nominal height h, gravity g, time scale T = sqrt(L/g), speed scale
+    V = sqrt(g L), whole-body roll/pitch inertia, swing-leg inertia), and a
+    spec's ``[defaults]`` table may override any of them. Ranges are (low, high).
+    """
+
+    # controller gains (ControllerParams)
+    kp_joint: float  # swing-leg joint PD stiffness [Nm/rad]
+    kd_joint: float  # swing-leg joint PD damping [Nm s/rad]
+    kp_joint_stance: float  # loaded stance leg [Nm/rad]
+    kd_joint_stance: float  # loaded stance leg [Nm s/rad]
+    kp_height: float  # trunk height [N/m]
+    kd_height: float  # trunk vertical velocity [N s/m]
+    kd_vel_xy: float  # trunk horizontal velocity [N s/m]
+    kp_attitude: float  # roll/pitch [Nm/rad]
+    kd_angvel: float  # angular velocity [Nm s/rad]
+    mu_assumed: float  # friction coefficient the force distribution assumes
+    moment_scale_per_m: float  # weight of the moment rows of the force distribution [1/m]
+    foothold_gain_s: float  # Raibert foothold shift per velocity error [s]
+    foothold_filter_s: float  # low-pass of that velocity error [s]
+    foothold_max_m: float  # bound of the foothold shift [m]
+    com_z_b_m: float  # CoM height in B the force distribution's levers use [m]
+    joint_damping_ff: float  # share of the joints' viscous damping the controller cancels
+    # gait planner
+    stance_depth_m: float  # stance feet commanded this far below the ground [m]
+    touchdown_speed_mps: float  # planned downward foot speed at touchdown [m/s]
+    crawl_step_height_m: float  # default swing apex, crawl [m]
+    trot_step_height_m: float  # default swing apex, trot [m]
+    crawl_period_s: float  # default crawl slot (one leg's shift + swing; cycle 4x) [s]
+    trot_period_s: float  # default trot cycle [s]
+    crawl_sway_m: float  # default lateral CoM sway of the crawl [m]
+    # the ``random`` scenario's robot-sized ranges (scenarios.RandomRanges)
+    crawl_speed_mps: tuple[float, float]
+    trot_speed_mps: tuple[float, float]
+    lateral_speed_mps: tuple[float, float]
+    yaw_rate_rps: tuple[float, float]
+    crawl_step_height_range_m: tuple[float, float]
+    trot_step_height_range_m: tuple[float, float]
+    crawl_period_range_s: tuple[float, float]
+    crawl_sway_range_m: tuple[float, float]
+    trot_period_range_s: tuple[float, float]
+    patch_size_m: tuple[float, float]
+    patch_lateral_m: tuple[float, float]
+    patch_start_m: float  # patches are placed from this far ahead of the trunk [m]
+    # the thesis presets (SPEC §7)
+    preset_crawl_one_speed_mps: float
+    preset_crawl_multi_speed_mps: float
+    preset_crawl_period_s: float
+    preset_trot_speed_mps: float
+    track_band_m: float  # half width of a leg's ice track [m]
+    trot_slab_x_m: tuple[float, float]  # x range of the trot presets' slab [m]
+    # contact and labels
+    contact_f_min_n: float  # F_min of the contact estimate from torques [N] (SPEC §3)
+    label_contact_min_n: float  # normal force above which a foot truly touches [N] (SPEC §8)
+    # falls
+    fall_height_m: float  # trunk below this height: fallen [m]
+    fall_angle_rad: float  # |roll| or |pitch| beyond this: fallen [rad]
+
+
+#: The dimensionless constants of ``derive_defaults`` (fitted to HyQ's hand-tuned
+#: values and rounded to three figures: see ``derive_defaults``).
+FORMULA = {
+    "height_freq": 1.81,  # trunk height natural frequency x T
+    "height_damping": 0.34,  # its damping ratio
+    "vel_time": 0.163,  # trunk velocity time constant / T
+    "attitude_freq": 3.73,  # roll/pitch natural frequency x T
+    "attitude_damping": 0.70,
+    "joint_freq": 9.63,  # swing-leg joint natural frequency x T
+    "joint_damping": 0.48,
+    "stance_stiffness": 0.1,  # stance leg Kp / swing Kp
+    "stance_damping": 0.5,  # stance leg Kd / swing Kd
+    "moment_scale": 6.96,  # moment weight x L
+    "foothold_filter": 1.13,  # / T
+    "foothold_max": 0.115,  # / L
+    "stance_depth": 0.0144,  # / L
+    "touchdown_speed": 0.0574,  # / V
+    "crawl_step_height": 0.144,  # / L
+    "trot_step_height": 0.0862,  # / L
+    "crawl_period": 6.01,  # / T
+    "trot_period": 2.63,  # / T
+    "crawl_sway": 0.0718,  # / L
+    "crawl_speed": (0.00383, 0.0153),  # / V
+    "trot_speed": (0.0383, 0.191),  # / V
+    "lateral_speed": (-0.0191, 0.0191),  # / V
+    "yaw_rate": (-0.0266, 0.0266),  # x T
+    "crawl_step_height_range": (0.115, 0.172),  # / L
+    "trot_step_height_range": (0.0718, 0.101),  # / L
+    "crawl_period_range": (5.63, 7.51),  # / T
+    "crawl_sway_range": (0.0575, 0.079),  # / L
+    "trot_period_range": (2.25, 3.0),  # / T
+    "patch_size": (0.431, 1.44),  # / L
+    "patch_lateral": (-0.575, 0.575),  # / L
+    "patch_start": 1.0,  # x of the front feet at the nominal pose
+    "preset_crawl_one_speed": 0.00765,  # / V
+    "preset_crawl_multi_speed": 0.0115,  # / V
+    "preset_crawl_period": 4.51,  # / T
+    "preset_trot_speed": 0.0765,  # / V
+    "track_band": 0.216,  # / L
+    "trot_slab_x": (0.445, 0.977),  # / L, beyond the front feet
+    "contact_f_min": 0.235,  # / (m g / 4)
+    "label_contact_min": 0.047,  # / (m g / 4)
+    "fall_height": 0.658,  # / h
+    "fall_angle": 0.5,  # rad
+    "mu_assumed": 0.5,
+    "joint_damping_ff": 1.0,  # cancel the model's joint damping (a known, measured term)
+}
+
+
+def derive_defaults(numbers: dict) -> dict:
+    """Every ``Defaults`` field from a robot's size, by one formula (SPEC §13).
+
+    Natural-frequency gains: trunk height Kp = m ω², Kd = 2 ζ m ω; attitude the
+    same with the whole-body roll/pitch inertia I_rp; swing joints with the
+    swing leg's inertia about its hip flexion joint I_leg; stance legs a fixed
+    fraction of that. Every frequency scales as 1/T, T = sqrt(L/g), L the leg
+    length (thigh + shank), so robots of any size get the same dynamics in
+    Froude units: gait speeds are Froude-scaled (v = c sqrt(g L)), step heights,
+    sways and patch sizes scale with L, periods with T, contact thresholds with
+    the weight per foot, the fall height with the nominal height h. The
+    constants (``FORMULA``) were fitted to HyQ's hand-tuned values (whose spec
+    pins them exactly, so its rollouts stay as they were) and rounded.
+
+    Args:
+      numbers: ``mass_kg``, ``leg_length_m``, ``nominal_height_m``,
+        ``gravity_mps2``, ``inertia_rp``, ``leg_inertia``, ``com_z_b_m``,
+        ``front_feet_x_m``.
+
+    Returns:
+      dict of every ``Defaults`` field.
+    """
+    c = FORMULA
+    m, length, h, g = (numbers[k] for k in ("mass_kg", "leg_length_m", "nominal_height_m",
+                                             "gravity_mps2"))  # fmt: skip
+    t_s = math.sqrt(length / g)
+    v = math.sqrt(g * length)
+    w_h, w_a, w_j = c["height_freq"] / t_s, c["attitude_freq"] / t_s, c["joint_freq"] / t_s
+    i_rp, i_leg = numbers["inertia_rp"], numbers["leg_inertia"]
+    kp_joint = i_leg * w_j**2
+    kd_joint = 2.0 * c["joint_damping"] * i_leg * w_j
+    weight_per_foot = m * g / 4.0
+    x0 = numbers["front_feet_x_m"]
+
+    def scaled(key, unit):
+        val = c[key]
+        return tuple(x * unit for x in val) if isinstance(val, tuple) else val * unit
+
+    return {
+        "kp_joint": kp_joint,
+        "kd_joint": kd_joint,
+        "kp_joint_stance": c["stance_stiffness"] * kp_joint,
+        "kd_joint_stance": c["stance_damping"] * kd_joint,
+        "kp_height": m * w_h**2,
+        "kd_height": 2.0 * c["height_damping"] * m * w_h,
+        "kd_vel_xy": m / (c["vel_time"] * t_s),
+        "kp_attitude": i_rp * w_a**2,
+        "kd_angvel": 2.0 * c["attitude_damping"] * i_rp * w_a,
+        "mu_assumed": c["mu_assumed"],
+        "moment_scale_per_m": c["moment_scale"] / length,
+        "foothold_gain_s": math.sqrt(h / g),  # the capture-point gain
+        "foothold_filter_s": c["foothold_filter"] * t_s,
+        "foothold_max_m": c["foothold_max"] * length,
+        "com_z_b_m": numbers["com_z_b_m"],
+        "joint_damping_ff": c["joint_damping_ff"],
+        "stance_depth_m": c["stance_depth"] * length,
+        "touchdown_speed_mps": c["touchdown_speed"] * v,
+        "crawl_step_height_m": c["crawl_step_height"] * length,
+        "trot_step_height_m": c["trot_step_height"] * length,
+        "crawl_period_s": c["crawl_period"] * t_s,
+        "trot_period_s": c["trot_period"] * t_s,
+        "crawl_sway_m": c["crawl_sway"] * length,
+        "crawl_speed_mps": scaled("crawl_speed", v),
+        "trot_speed_mps": scaled("trot_speed", v),
+        "lateral_speed_mps": scaled("lateral_speed", v),
+        "yaw_rate_rps": scaled("yaw_rate", 1.0 / t_s),
+        "crawl_step_height_range_m": scaled("crawl_step_height_range", length),
+        "trot_step_height_range_m": scaled("trot_step_height_range", length),
+        "crawl_period_range_s": scaled("crawl_period_range", t_s),
+        "crawl_sway_range_m": scaled("crawl_sway_range", length),
+        "trot_period_range_s": scaled("trot_period_range", t_s),
+        "patch_size_m": scaled("patch_size", length),
+        "patch_lateral_m": scaled("patch_lateral", length),
+        "patch_start_m": c["patch_start"] * x0,
+        "preset_crawl_one_speed_mps": c["preset_crawl_one_speed"] * v,
+        "preset_crawl_multi_speed_mps": c["preset_crawl_multi_speed"] * v,
+        "preset_crawl_period_s": c["preset_crawl_period"] * t_s,
+        "preset_trot_speed_mps": c["preset_trot_speed"] * v,
+        "track_band_m": c["track_band"] * length,
+        "trot_slab_x_m": tuple(x0 + e * length for e in c["trot_slab_x"]),
+        "contact_f_min_n": c["contact_f_min"] * weight_per_foot,
+        "label_contact_min_n": c["label_contact_min"] * weight_per_foot,
+        "fall_height_m": c["fall_height"] * h,
+        "fall_angle_rad": c["fall_angle"],
+    }
+
+
+def _defaults(derived: dict, overrides: dict, source: str) -> Defaults:
+    """``Defaults`` from the derived values, each overridable by the spec's ``[defaults]``."""
+    fields = {f.name: f for f in dataclasses.fields(Defaults)}
+    for key in overrides:
+        if key not in fields:
+            raise InputError(source, f"defaults.{key}", "unknown default (see Defaults)")
+    values = {}
+    for name in fields:
+        value = overrides.get(name, derived[name])
+        pair = isinstance(derived[name], tuple)
+        if pair:
+            if not (isinstance(value, list | tuple) and len(value) == 2
+                    and all(_is_number(x) for x in value)):  # fmt: skip
+                raise InputError(source, f"defaults.{name}", "must be [low, high]")
+            value = (float(value[0]), float(value[1]))
+        else:
+            if not _is_number(value):
+                raise InputError(source, f"defaults.{name}", "must be a number")
+            value = float(value)
+        values[name] = value
+    return Defaults(**values)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Robot:
+    """A quadruped as plain data (module docstring). Equal and hashed by its ``digest``.
+
+    Attributes:
+      name: the robot's name (from its spec; informative: code never branches on it).
+      digest: sha256 of the MJCF and the spec (first 16 hex digits).
+      joint_names: (12,) the robot's joint names in jaxslip's order.
+      foot_sites: (4,) site names at the foot spheres' centres.
+      foot_geoms: (4,) the foot sphere geoms.
+      trunk_body: the trunk body (frame B, with the free joint).
+      ground_geom: the ground plane geom.
+      q_nominal: (12,) nominal standing pose [rad].
+      joint_lower, joint_upper: (12,) joint limits [rad].
+      torque_limit_nm: (12,) motor torque limits [Nm].
+      joint_damping: (12,) viscous joint damping of the model [Nm s/rad].
+      timestep_s: physics and control step [s].
+      gravity_mps2: ||g|| [m/s^2].
+      foot_radius_m: foot sphere radius [m].
+      mass_kg: total mass [kg].
+      com_nominal_b: (3,) CoM in B at the nominal pose [m].
+      inertia_nominal_b: (3, 3) whole-body inertia about the CoM in B at the nominal pose.
+      nominal_height_m: trunk origin height at which the nominal pose's feet touch flat ground.
+      contact_f_min_n: the default F_min of the contact estimate from torques [N]
+        (``defaults.contact_f_min_n``; kept by a robot read from a config).
+      leg_length_m: thigh + shank length (hip flexion joint to knee to foot centre), mean.
+      chain: the legs' kinematic and inertial chains (``Chain``).
+      qpos_index, dof_index, actuator_index: (12,) where jaxslip's joints sit in
+        MuJoCo's qpos, qvel and ctrl.
+      defaults: ``Defaults`` (derived, spec overrides applied).
+      derived: the formula's values before the overrides (``robot check`` shows both).
+      mjcf: the MJCF text the simulator builds its model from (None for a robot
+        read from a config: runtime only).
+      spec_changes: what ``prepare_mjcf`` changed in the spec's MJCF (empty: nothing).
+      spec: the spec as read (JSON-ready), for provenance.
+    """
+
+    name: str
+    digest: str
+    joint_names: tuple[str, ...]
+    foot_sites: tuple[str, ...]
+    foot_geoms: tuple[str, ...]
+    trunk_body: str
+    ground_geom: str
+    q_nominal: np.ndarray
+    joint_lower: np.ndarray
+    joint_upper: np.ndarray
+    torque_limit_nm: np.ndarray
+    joint_damping: np.ndarray
+    timestep_s: float
+    gravity_mps2: float
+    foot_radius_m: float
+    mass_kg: float
+    com_nominal_b: np.ndarray
+    inertia_nominal_b: np.ndarray
+    nominal_height_m: float
+    contact_f_min_n: float
+    leg_length_m: float
+    chain: Chain
+    qpos_index: tuple[int, ...]
+    dof_index: tuple[int, ...]
+    actuator_index: tuple[int, ...]
+    defaults: Defaults
+    derived: dict
+    mjcf: str | None = None
+    spec: dict = dataclasses.field(default_factory=dict)
+    spec_changes: tuple[str, ...] = ()
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.digest))
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Robot):
+            return NotImplemented
+        return (self.name, self.digest) == (other.name, other.digest)
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, digest={self.digest!r})"
+
+    @property
+    def ref(self) -> dict:
+        """What datasets and configs record of the robot: name and digest."""
+        return {"name": self.name, "digest": self.digest}
+
+    def mj_model(self):
+        """A new ``mujoco.MjModel`` of the robot (its MJCF, collision reduced to the feet)."""
+        if self.mjcf is None:
+            raise InputError(self.name, "mjcf", "this robot came from a config: it has no model")
+        import mujoco
+
+        return mujoco.MjModel.from_xml_string(self.mjcf)
+
+    def to_config(self) -> dict:
+        """The runtime's part of the robot, JSON-ready (``from_config`` reads it back)."""
+        return {
+            "name": self.name,
+            "digest": self.digest,
+            "joint_names": list(self.joint_names),
+            "gravity_mps2": self.gravity_mps2,
+            "foot_radius_m": self.foot_radius_m,
+            "contact_f_min_n": self.contact_f_min_n,
+            "chain": {k: np.asarray(v).tolist() for k, v in self.chain._asdict().items()},
+        }
+
+
+@functools.cache
+def _config_robot(text: str) -> Robot:
+    obj = json.loads(text)
+    chain = Chain(**{k: _readonly(np.asarray(v, np.float64)) for k, v in obj["chain"].items()})
+    nan12 = _readonly(np.full(12, np.nan))
+    return Robot(
+        name=obj["name"], digest=obj["digest"], joint_names=tuple(obj["joint_names"]),
+        foot_sites=(), foot_geoms=(), trunk_body="", ground_geom="", q_nominal=nan12,
+        joint_lower=nan12, joint_upper=nan12, torque_limit_nm=nan12, joint_damping=nan12,
+        timestep_s=math.nan,
+        gravity_mps2=float(obj["gravity_mps2"]), foot_radius_m=float(obj["foot_radius_m"]),
+        mass_kg=float(np.sum(chain.mass)), com_nominal_b=_readonly(np.full(3, np.nan)),
+        inertia_nominal_b=_readonly(np.full((3, 3), np.nan)), nominal_height_m=math.nan,
+        contact_f_min_n=float(obj["contact_f_min_n"]), leg_length_m=math.nan, chain=chain,
+        qpos_index=(), dof_index=(), actuator_index=(),
+        defaults=None, derived={}, mjcf=None, spec={},
+    )  # fmt: skip
+
+
+_CONFIG_FIELDS = ("name", "digest", "joint_names", "gravity_mps2", "foot_radius_m",
+                  "contact_f_min_n", "chain")  # fmt: skip
+_CHAIN_SHAPES = {
+    "body_pos": (4, 3, 3),
+    "body_rot": (4, 3, 3, 3),
+    "joint_axis": (4, 3, 3),
+    "foot_pos": (4, 3),
+    "mass": (4, 3),
+    "com": (4, 3, 3),
+    "inertia": (4, 3, 3, 3),
+}
+
+
+def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
+    """The runtime robot of a config's ``robot`` object (validated; no MuJoCo needed).
+
+    Raises:
+      InputError: a missing or malformed field, naming ``source`` and it.
+    """
+    if not isinstance(obj, dict):
+        raise InputError(source, field, "must be a JSON object")
+    for key in _CONFIG_FIELDS:
+        if key not in obj:
+            raise InputError(source, f"{field}.{key}", "missing")
+    for key in obj:
+        if key not in _CONFIG_FIELDS:
+            raise InputError(source, f"{field}.{key}", "unknown field")
+    for key in ("name", "digest"):
+        if not isinstance(obj[key], str) or not obj[key]:
+            raise InputError(source, f"{field}.{key}", "must be a non-empty string")
+    names = obj["joint_names"]
+    if not (isinstance(names, list) and len(names) == schema.NUM_JOINTS
+            and all(isinstance(n, str) for n in names)):  # fmt: skip
+        raise InputError(source, f"{field}.joint_names", "must be a list of 12 joint names")
+    for key in ("gravity_mps2", "foot_radius_m", "contact_f_min_n"):
+        if not _is_number(obj[key]) or obj[key] < 0:
+            raise InputError(source, f"{field}.{key}", "must be a number >= 0")
+    chain = obj["chain"]
+    if not isinstance(chain, dict):
+        raise InputError(source, f"{field}.chain", "must be a JSON object")
+    for key, shp in _CHAIN_SHAPES.items():
+        if key not in chain:
+            raise InputError(source, f"{field}.chain.{key}", "missing")
+        try:
+            arr = np.asarray(chain[key], np.float64)
+        except (TypeError, ValueError):
+            raise InputError(source, f"{field}.chain.{key}", "must be numbers") from None
+        if arr.shape != shp or not np.all(np.isfinite(arr)):
+            raise InputError(source, f"{field}.chain.{key}", f"must be finite, shape {shp}")
+    for key in chain:
+        if key not in _CHAIN_SHAPES:
+            raise InputError(source, f"{field}.chain.{key}", "unknown field")
+    return _config_robot(json.dumps(obj, sort_keys=True))
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+# ----------------------------------------------------------------------------- specs
+
+
+def shipped() -> tuple[str, ...]:
+    """Names of the robots shipped with jaxslip (folders under ``jaxslip/robots``)."""
+    return tuple(sorted(p.parent.name for p in SHIPPED_DIR.glob(f"*/{SPEC_NAME}")))
+
+
+def spec_path(name_or_path: str | os.PathLike) -> pathlib.Path:
+    """The spec file of a shipped robot's name, or the given spec path.
+
+    Raises:
+      InputError: neither a shipped robot nor an existing file.
+    """
+    text = os.fspath(name_or_path)
+    path = pathlib.Path(text)
+    if path.is_file():
+        return path
+    if path.is_dir() and (path / SPEC_NAME).is_file():
+        return path / SPEC_NAME
+    if "/" not in text and (SHIPPED_DIR / text / SPEC_NAME).is_file():
+        return SHIPPED_DIR / text / SPEC_NAME
+    raise InputError(text, None, f"not a robot spec file nor a shipped robot "
+                     f"(shipped: {', '.join(shipped())})")  # fmt: skip
+
+
+def read_spec(path: str | os.PathLike) -> dict:
+    """Reads and checks a robot spec file (TOML, or JSON by its suffix).
+
+    Raises:
+      InputError: unreadable file or a missing / malformed field, naming it.
+    """
+    path = pathlib.Path(path)
+    source = os.fspath(path)
+    try:
+        raw = path.read_bytes()
+        spec = json.loads(raw) if path.suffix.lower() == ".json" else tomllib.loads(raw.decode())
+    except OSError as err:
+        raise InputError(source, None, f"cannot read robot spec: {err.strerror or err}") from None
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(source, None, f"not a valid spec file: {err}") from None
+    if not isinstance(spec, dict):
+        raise InputError(source, None, "must be a table / JSON object")
+    for key in spec:
+        if key not in _SPEC_FIELDS:
+            raise InputError(source, key, f"unknown field (known: {', '.join(_SPEC_FIELDS)})")
+    for key in ("name", "mjcf", "trunk"):
+        if not isinstance(spec.get(key), str) or not spec[key]:
+            raise InputError(source, key, "missing (a non-empty string)")
+    spec.setdefault("ground", "ground")
+    legs = spec.get("legs")
+    if not isinstance(legs, dict):
+        raise InputError(source, "legs", "missing (a table per leg LF, RF, LH, RH)")
+    for leg in legs:
+        if leg not in schema.LEGS:
+            raise InputError(source, f"legs.{leg}", f"unknown leg (jaxslip's legs: {schema.LEGS})")
+    for leg in schema.LEGS:
+        entry = legs.get(leg)
+        where = f"legs.{leg}"
+        if not isinstance(entry, dict):
+            raise InputError(source, where, "missing")
+        for key in entry:
+            if key not in _LEG_FIELDS:
+                raise InputError(source, f"{where}.{key}", "unknown field")
+        joints = entry.get("joints")
+        if not (isinstance(joints, list) and len(joints) == 3
+                and all(isinstance(j, str) and j for j in joints)):  # fmt: skip
+            raise InputError(source, f"{where}.joints", "must list 3 joint names "
+                             "(hip abduction, hip flexion, knee)")  # fmt: skip
+        if not isinstance(entry.get("foot"), str) or not entry["foot"]:
+            raise InputError(source, f"{where}.foot", "missing (the foot site's name)")
+        entry.setdefault("foot_geom", entry["foot"])
+        nominal = entry.get("nominal")
+        if not (isinstance(nominal, list) and len(nominal) == 3 and all(map(_is_number, nominal))):
+            raise InputError(source, f"{where}.nominal", "must be 3 joint angles [rad]")
+    for table in ("defaults", "physics"):
+        if not isinstance(spec.setdefault(table, {}), dict):
+            raise InputError(source, table, "must be a table")
+    for key in spec["physics"]:
+        if key not in PHYSICS:
+            raise InputError(source, f"physics.{key}", f"unknown option (known: {list(PHYSICS)})")
+    return spec
+
+
+def load(name_or_path: str | os.PathLike) -> Robot:
+    """The robot of a shipped name (``"hyq"``) or of a spec file / folder (cached).
+
+    Raises:
+      InputError: a bad spec or an MJCF that does not match it, naming the field.
+    """
+    return from_spec(spec_path(name_or_path))
+
+
+@functools.cache
+def _from_spec(path: str, mtime_ns: int) -> Robot:
+    del mtime_ns  # part of the cache key only
+    return build(read_spec(path), path)
+
+
+def from_spec(path: str | os.PathLike) -> Robot:
+    """The robot of a spec file (cached per file and modification time)."""
+    path = os.path.abspath(os.fspath(path))
+    try:
+        mtime = os.stat(path).st_mtime_ns
+    except OSError as err:
+        raise InputError(path, None, f"cannot read robot spec: {err.strerror or err}") from None
+    return _from_spec(path, mtime)
+
+
+# ------------------------------------------------------------------ MJCF -> robot
+
+
+def _physics_changes(model, physics: dict) -> dict:
+    """Solver options of ``physics`` the compiled model does not have yet."""
+    import mujoco
+
+    enums = {
+        "cone": {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL,
+                 "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC},
+        "integrator": {"euler": mujoco.mjtIntegrator.mjINT_EULER,
+                       "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+                       "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                       "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST},
+        "solver": {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG,
+                   "pgs": mujoco.mjtSolver.mjSOL_PGS},
+    }  # fmt: skip
+    out = {}
+    for key, value in physics.items():
+        if key in enums:
+            want = enums[key].get(str(value).lower())
+            if want is None:
+                raise InputError("physics", key, f"unknown value {value!r}")
+        else:
+            want = value
+        have = getattr(model.opt, key)
+        if (int(have) != int(want)) if key in enums or key.endswith("iterations") else (
+                not math.isclose(float(have), float(want))):  # fmt: skip
+            out[key] = want
+    return out
+
+
+def prepare_mjcf(spec: dict, source: str) -> tuple[str, list[str]]:
+    """The MJCF text jaxslip simulates, and what was changed to make it so.
+
+    jaxslip's contact model: only the four foot spheres collide, only with the
+    ground plane (SPEC §2, §13); the solver options of ``PHYSICS`` (or the
+    spec's ``[physics]``). A shipped model already is so and is returned as its
+    file's text. Otherwise the MJCF is edited with MuJoCo's ``MjSpec``: every
+    body gets an explicit inertial (its compiled mass and inertia, so that
+    dropping geoms changes no mass), every geom but the feet stops colliding,
+    visual meshes are dropped, a ground plane is added if the spec's is missing,
+    and the solver options are set.
+
+    Raises:
+      InputError: the MJCF cannot be read, or a foot geom is missing or not a sphere.
+    """
+    import mujoco
+
+    path = pathlib.Path(source).parent / spec["mjcf"]
+    try:
+        mspec = mujoco.MjSpec.from_file(os.fspath(path))
+        model = mspec.compile()
+    except Exception as err:  # noqa: BLE001 - MuJoCo raises ValueError and others
+        raise InputError(os.fspath(path), None, f"cannot load MJCF: {err}") from None
+    foot_geoms = [spec["legs"][leg]["foot_geom"] for leg in schema.LEGS]
+    ground = spec["ground"]
+    changes = []
+    for leg, name in zip(schema.LEGS, foot_geoms, strict=True):
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if gid < 0:
+            raise InputError(source, f"legs.{leg}.foot_geom", f"no geom {name!r} in the MJCF")
+        if model.geom_type[gid] != mujoco.mjtGeom.mjGEOM_SPHERE:
+            raise InputError(source, f"legs.{leg}.foot_geom", f"geom {name!r} must be a sphere")
+    gid_ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, ground)
+    feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in foot_geoms}
+
+    def collides(a, b):
+        return bool(model.geom_contype[a] & model.geom_conaffinity[b]) or bool(
+            model.geom_contype[b] & model.geom_conaffinity[a])  # fmt: skip
+
+    others = [g for g in range(model.ngeom) if g not in feet and g != gid_ground]
+    allowed = {frozenset((f, gid_ground)) for f in feet}
+    ok_contacts = gid_ground >= 0 and all(collides(f, gid_ground) for f in feet) and not any(
+        collides(a, b) and frozenset((a, b)) not in allowed
+        for a in range(model.ngeom) for b in range(a + 1, model.ngeom)
+    )  # fmt: skip
+    if gid_ground >= 0 and model.geom_type[gid_ground] != mujoco.mjtGeom.mjGEOM_PLANE:
+        raise InputError(source, "ground", f"geom {ground!r} must be a plane")
+    physics = {**PHYSICS, **spec["physics"]}
+    opt_changes = _physics_changes(model, physics)
+    meshes = [g for g in others if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]
+    if ok_contacts and not opt_changes and not meshes:
+        return path.read_text(), changes
+    # edit the model: explicit inertials first, so that no geom change moves a mass
+    for body in mspec.bodies[1:]:
+        b = model.body(body.name)
+        body.explicitinertial = True
+        body.mass = float(b.mass[0])
+        body.ipos = b.ipos.copy()
+        body.iquat = b.iquat.copy()
+        body.inertia = b.inertia.copy()
+    keep = {model.geom(g).name for g in feet} | ({ground} if gid_ground >= 0 else set())
+    dropped = 0
+    for geom in list(mspec.geoms):
+        if geom.name in keep:
+            continue
+        if geom.type == mujoco.mjtGeom.mjGEOM_MESH:
+            mspec.delete(geom)
+            dropped += 1
+        else:
+            geom.contype, geom.conaffinity = 0, 0
+    for mesh in list(mspec.meshes):
+        mspec.delete(mesh)
+    if dropped:
+        changes.append(f"dropped {dropped} mesh geoms (masses kept as explicit inertials)")
+    for geom in mspec.geoms:
+        if geom.name in {model.geom(g).name for g in feet}:
+            geom.contype, geom.conaffinity, geom.condim, geom.priority = 1, 0, 3, 1
+    if gid_ground < 0:
+        mspec.worldbody.add_geom(name=ground, type=mujoco.mjtGeom.mjGEOM_PLANE,
+                                 size=[0, 0, 0.05], contype=0, conaffinity=1, condim=3)  # fmt: skip
+        changes.append(f"added the ground plane {ground!r}")
+    else:
+        g = next(x for x in mspec.geoms if x.name == ground)
+        g.contype, g.conaffinity, g.condim = 0, 1, 3
+    if not ok_contacts:
+        changes.append("only the four foot spheres collide, only with the ground")
+    for key, value in opt_changes.items():
+        setattr(mspec.option, key, value)
+        changes.append(f"option {key} = {physics[key]}")
+    try:
+        mspec.compile()
+        return mspec.to_xml(), changes
+    except Exception as err:  # noqa: BLE001
+        raise InputError(os.fspath(path), None, f"cannot prepare MJCF: {err}") from None
+
+
+def _name_id(model, kind, name: str, source: str, field: str) -> int:
+    import mujoco
+
+    obj = {"joint": mujoco.mjtObj.mjOBJ_JOINT, "body": mujoco.mjtObj.mjOBJ_BODY,
+           "site": mujoco.mjtObj.mjOBJ_SITE, "geom": mujoco.mjtObj.mjOBJ_GEOM}[kind]  # fmt: skip
+    i = mujoco.mj_name2id(model, obj, name)
+    if i < 0:
+        raise InputError(source, field, f"no {kind} named {name!r} in the MJCF")
+    return i
+
+
+def _body_path(model, ancestor: int, body: int) -> list[int]:
+    """Bodies from ``ancestor`` (exclusive) down to ``body`` (inclusive); [] if not below."""
+    path = []
+    b = body
+    while b != ancestor:
+        if b == 0:
+            return []
+        path.append(b)
+        b = int(model.body_parentid[b])
+    return path[::-1]
+
+
+def _compose(model, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Position and rotation of the last of ``bodies`` in the frame of the first's parent."""
+    pos, rot = None, None
+    for b in bodies:
+        p = model.body_pos[b].astype(np.float64).copy()
+        r = rotations.quat_to_mat(model.body_quat[b].astype(np.float64))
+        if pos is None:
+            pos, rot = p, r
+        else:
+            pos, rot = pos + rot @ p, rot @ r
+    return pos, rot
+
+
+def extract_chain(model, joint_ids: list[list[int]], trunk: int, foot_sites: list[int],
+                  source: str) -> Chain:  # fmt: skip
+    """The legs' chains from a compiled model (``Chain``'s frames), with fixed bodies folded in.
+
+    Each leg: trunk -> joint 0's body -> joint 1's body -> joint 2's body, each
+    a hinge (revolute) with reference angle 0; bodies without joints in between
+    are composed into the offsets, and jointless bodies below a link (e.g. a
+    foot body) add their mass and inertia to it. Where every joint sits at its
+    body's origin and each link is one body (HyQ), the arithmetic is exactly
+    the body offsets' (no forward-kinematics round-off).
+
+    Raises:
+      InputError: a leg that is not such a chain (naming the joint).
+    """
+    import mujoco
+
+    out = {k: [] for k in Chain._fields}
+    for leg, jids, site in zip(schema.LEGS, joint_ids, foot_sites, strict=True):
+        parent, parent_anchor = trunk, np.zeros(3)
+        link_bodies = []
+        for k, j in enumerate(jids):
+            name = model.joint(j).name
+            field = f"legs.{leg}.joints[{k}]"
+            if model.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise InputError(source, field, f"joint {name!r} must be a hinge")
+            if model.qpos0[model.jnt_qposadr[j]] != 0.0:
+                raise InputError(source, field, f"joint {name!r} must have ref 0")
+            body = int(model.jnt_bodyid[j])
+            path = _body_path(model, parent, body)
+            if not path:
+                raise InputError(source, field, f"joint {name!r} is not below the previous "
+                                 "link of its leg")  # fmt: skip
+            for b in path:
+                nj = model.body_jntnum[b]
+                if nj != (1 if b == body else 0):
+                    raise InputError(source, field, f"body {model.body(b).name!r} must hold "
+                                     f"{'only joint ' + repr(name) if b == body else 'no joint'}")
+            pos, rot = _compose(model, path)
+            anchor = model.jnt_pos[j].astype(np.float64)
+            out_pos = pos + rot @ anchor - parent_anchor if anchor.any() or parent_anchor.any() \
+                else pos
+            out["body_pos"].append(out_pos)
+            out["body_rot"].append(rot)
+            out["joint_axis"].append(model.jnt_axis[j].astype(np.float64).copy())
+            link_bodies.append((body, anchor))
+            parent, parent_anchor = body, anchor
+        # feet
+        sbody = int(model.site_bodyid[site])
+        last, anchor = link_bodies[-1]
+        spath = _body_path(model, last, sbody) if sbody != last else []
+        if sbody != last and not spath:
+            raise InputError(source, f"legs.{leg}.foot", "the foot site must be on the knee's "
+                             "link or a body fixed to it")  # fmt: skip
+        if any(model.body_jntnum[b] for b in spath):
+            raise InputError(source, f"legs.{leg}.foot", "a joint between knee and foot")
+        spos = model.site_pos[site].astype(np.float64)
+        if spath:
+            p, r = _compose(model, spath)
+            spos = p + r @ spos
+        out["foot_pos"].append(spos - anchor if anchor.any() else spos.copy())
+        # link inertias (with fixed descendants folded in)
+        chain_bodies = {b for b, _ in link_bodies}
+        for body, anchor in link_bodies:
+            mass, com, inertia = _link_inertia(model, body, chain_bodies)
+            out["mass"].append(mass)
+            out["com"].append(com - anchor if anchor.any() else com)
+            out["inertia"].append(inertia)
+    shapes = {"body_pos": (4, 3, 3), "body_rot": (4, 3, 3, 3), "joint_axis": (4, 3, 3),
+              "foot_pos": (4, 3), "mass": (4, 3), "com": (4, 3, 3), "inertia": (4, 3, 3, 3)}
+    return Chain(**{k: _readonly(np.asarray(v, np.float64).reshape(shapes[k]))
+                    for k, v in out.items()})  # fmt: skip
+
+
+def _link_inertia(model, body: int, chain_bodies: set) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass, COM and inertia about the COM (link frame) of a link and its fixed descendants."""
+    parts = [(body, np.zeros(3), np.eye(3))]
+    stack = [(b, body) for b in range(model.nbody) if model.body_parentid[b] == body and b != body]
+    while stack:
+        b, _ = stack.pop()
+        if b in chain_bodies or model.body_jntnum[b] > 0:
+            continue
+        p, r = _compose(model, _body_path(model, body, b))
+        parts.append((b, p, r))
+        stack += [(c, b) for c in range(model.nbody) if model.body_parentid[c] == b and c != b]
+    if len(parts) == 1:  # one body: its own numbers exactly
+        r_i = rotations.quat_to_mat(model.body_iquat[body].astype(np.float64))
+        inertia = r_i @ np.diag(model.body_inertia[body].astype(np.float64)) @ r_i.T
+        return float(model.body_mass[body]), model.body_ipos[body].astype(np.float64).copy(), \
+            inertia
+    mass = sum(float(model.body_mass[b]) for b, _, _ in parts)
+    coms = [p + r @ model.body_ipos[b] for b, p, r in parts]
+    com = sum(float(model.body_mass[b]) * c for (b, _, _), c in zip(parts, coms, strict=True))
+    com = com / mass if mass > 0 else np.zeros(3)
+    inertia = np.zeros((3, 3))
+    for (b, _, r), c in zip(parts, coms, strict=True):
+        r_i = r @ rotations.quat_to_mat(model.body_iquat[b].astype(np.float64))
+        d = c - com
+        m = float(model.body_mass[b])
+        inertia += r_i @ np.diag(model.body_inertia[b]) @ r_i.T + m * (d @ d * np.eye(3)
+                                                                       - np.outer(d, d))
+    return mass, com, inertia
+
+
+def _digest(mjcf: str, spec: dict) -> str:
+    h = hashlib.sha256()
+    h.update(mjcf.encode())
+    h.update(json.dumps(spec, sort_keys=True).encode())
+    return h.hexdigest()[:16]
+
+
+def build(spec: dict, source: str) -> Robot:
+    """The ``Robot`` of a checked spec (``read_spec``) found at ``source``.
+
+    Raises:
+      InputError: a name of the spec missing from the MJCF, or a leg that is
+        not a 3-joint chain, naming the spec's field.
+    """
+    import mujoco
+
+    mjcf, changes = prepare_mjcf(spec, source)
+    model = mujoco.MjModel.from_xml_string(mjcf)
+    trunk = _name_id(model, "body", spec["trunk"], source, "trunk")
+    free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+    if len(free) != 1 or model.jnt_bodyid[free[0]] != trunk or model.jnt_qposadr[free[0]] != 0:
+        raise InputError(source, "trunk", f"body {spec['trunk']!r} must hold the model's only "
+                         "free joint, first in qpos")  # fmt: skip
+    legs = [spec["legs"][leg] for leg in schema.LEGS]
+    joint_ids = [[_name_id(model, "joint", n, source, f"legs.{leg}.joints[{k}]")
+                  for k, n in enumerate(e["joints"])]
+                 for leg, e in zip(schema.LEGS, legs, strict=True)]  # fmt: skip
+    flat = [j for leg in joint_ids for j in leg]
+    if len(set(flat)) != 12:
+        raise InputError(source, "legs", "a joint is named twice")
+    sites = [_name_id(model, "site", e["foot"], source, f"legs.{leg}.foot")
+             for leg, e in zip(schema.LEGS, legs, strict=True)]  # fmt: skip
+    geoms = [_name_id(model, "geom", e["foot_geom"], source, f"legs.{leg}.foot_geom")
+             for leg, e in zip(schema.LEGS, legs, strict=True)]  # fmt: skip
+    _name_id(model, "geom", spec["ground"], source, "ground")
+    chain = extract_chain(model, joint_ids, trunk, sites, source)
+    # actuators: one torque motor (gear 1) per joint
+    act = []
+    for leg, jids in zip(schema.LEGS, joint_ids, strict=True):
+        for k, j in enumerate(jids):
+            hits = [a for a in range(model.nu)
+                    if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+                    and model.actuator_trnid[a, 0] == j]  # fmt: skip
+            field = f"legs.{leg}.joints[{k}]"
+            if len(hits) != 1:
+                raise InputError(source, field, f"joint {model.joint(j).name!r} needs exactly one "
+                                 f"actuator, has {len(hits)}")  # fmt: skip
+            a = hits[0]
+            if (model.actuator_gear[a, 0] != 1.0 or model.actuator_biastype[a] != 0
+                    or model.actuator_gainprm[a, 0] != 1.0):  # fmt: skip
+                raise InputError(source, field, f"actuator {model.actuator(a).name!r} must be a "
+                                 "torque motor with gear 1")  # fmt: skip
+            act.append(a)
+    if model.nu != 12:
+        raise InputError(source, "legs", f"the MJCF has {model.nu} actuators, jaxslip drives 12")
+    lim = []
+    for a in act:
+        if model.actuator_ctrllimited[a]:
+            lo, hi = model.actuator_ctrlrange[a]
+            lim.append(min(-lo, hi))
+        else:
+            raise InputError(source, "legs", f"actuator {model.actuator(a).name!r} needs a "
+                             "ctrlrange (the torque limit)")  # fmt: skip
+    joint_range = np.array([model.jnt_range[j] if model.jnt_limited[j] else (-np.pi, np.pi)
+                            for j in flat], np.float64)  # fmt: skip
+    q_nominal = np.array([x for e in legs for x in e["nominal"]], np.float64)
+    for i, j in enumerate(flat):
+        if not joint_range[i, 0] <= q_nominal[i] <= joint_range[i, 1]:
+            leg = schema.LEGS[i // 3]
+            raise InputError(source, f"legs.{leg}.nominal[{i % 3}]",
+                             f"{q_nominal[i]} is outside joint {model.joint(j).name!r}'s range "
+                             f"{tuple(joint_range[i])}")  # fmt: skip
+    qpos_index = tuple(int(model.jnt_qposadr[j]) for j in flat)
+    dof_index = tuple(int(model.jnt_dofadr[j]) for j in flat)
+    # nominal pose numbers: height, CoM, inertia
+    data = mujoco.MjData(model)
+    data.qpos[:7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)  # trunk at the origin, level
+    data.qpos[list(qpos_index)] = q_nominal
+    mujoco.mj_kinematics(model, data)
+    foot_radius = float(np.mean(model.geom_size[geoms, 0]))
+    z_feet = np.array([data.site_xpos[s][2] for s in sites])
+    nominal_height = float(-z_feet.mean() + foot_radius)
+    mujoco.mj_comPos(model, data)
+    com = data.subtree_com[trunk] - data.xpos[trunk]
+    inertia = np.zeros((3, 3))
+    for b in range(1, model.nbody):
+        r = data.ximat[b].reshape(3, 3)
+        d = data.xipos[b] - data.subtree_com[trunk]
+        m = float(model.body_mass[b])
+        inertia += r @ np.diag(model.body_inertia[b]) @ r.T + m * (d @ d * np.eye(3)
+                                                                   - np.outer(d, d))
+    mass = float(model.body_mass[1:].sum())
+    thigh = np.linalg.norm(chain.body_pos[:, 2], axis=-1)
+    shank = np.linalg.norm(chain.foot_pos, axis=-1)
+    leg_length = float(np.mean(thigh + shank))
+    feet_b = np.array([data.site_xpos[s] for s in sites]) - data.xpos[trunk]
+    gravity = float(np.linalg.norm(model.opt.gravity))
+    numbers = {
+        "mass_kg": mass,
+        "leg_length_m": leg_length,
+        "nominal_height_m": nominal_height,
+        "gravity_mps2": gravity,
+        "inertia_rp": 0.5 * (inertia[0, 0] + inertia[1, 1]),
+        "leg_inertia": _swing_leg_inertia(chain, q_nominal),
+        "com_z_b_m": float(com[2]),
+        "front_feet_x_m": float(np.mean(feet_b[:2, 0])),
+    }
+    derived = derive_defaults(numbers)
+    defaults = _defaults(derived, spec["defaults"], source)
+    ro = _readonly
+    return Robot(
+        name=spec["name"],
+        digest=_digest(mjcf, spec),
+        joint_names=tuple(model.joint(j).name for j in flat),
+        foot_sites=tuple(model.site(s).name for s in sites),
+        foot_geoms=tuple(model.geom(g).name for g in geoms),
+        trunk_body=spec["trunk"],
+        ground_geom=spec["ground"],
+        q_nominal=ro(q_nominal),
+        joint_lower=ro(joint_range[:, 0]),
+        joint_upper=ro(joint_range[:, 1]),
+        torque_limit_nm=ro(np.asarray(lim, np.float64)),
+        joint_damping=ro(model.dof_damping[list(dof_index)].astype(np.float64)),
+        timestep_s=float(model.opt.timestep),
+        gravity_mps2=gravity,
+        foot_radius_m=foot_radius,
+        mass_kg=mass,
+        com_nominal_b=ro(com),
+        inertia_nominal_b=ro(inertia),
+        nominal_height_m=nominal_height,
+        contact_f_min_n=defaults.contact_f_min_n,
+        leg_length_m=leg_length,
+        chain=chain,
+        qpos_index=qpos_index,
+        dof_index=dof_index,
+        actuator_index=tuple(act),
+        defaults=defaults,
+        derived=derived,
+        mjcf=mjcf,
+        spec=spec,
+        spec_changes=tuple(changes),
+    )
+
+
+def _swing_leg_inertia(chain: Chain, q_nominal: np.ndarray) -> float:
+    """Mean over legs of the joint-space inertia about the hip flexion joint at the nominal pose.
+
+    The trunk held fixed: sum over the links the flexion joint moves of
+    m |a × (c − p)|² + aᵀ I a (a the flexion axis, p its anchor, c the link's COM).
+    """
+    out = []
+    for leg in range(4):
+        rot, pos = np.eye(3), np.zeros(3)
+        frames = []
+        for k in range(3):
+            pos = pos + rot @ chain.body_pos[leg, k]
+            axis_k = chain.joint_axis[leg, k]
+            angle = q_nominal[3 * leg + k]
+            skew = np.array([[0, -axis_k[2], axis_k[1]], [axis_k[2], 0, -axis_k[0]],
+                             [-axis_k[1], axis_k[0], 0]])  # fmt: skip
+            r_j = np.eye(3) + np.sin(angle) * skew + (1 - np.cos(angle)) * skew @ skew
+            rot = rot @ chain.body_rot[leg, k] @ r_j
+            frames.append((rot.copy(), pos.copy()))
+        r1, p1 = frames[1]
+        a = r1 @ chain.joint_axis[leg, 1]
+        total = 0.0
+        for k in (1, 2):
+            r, p = frames[k]
+            c = p + r @ chain.com[leg, k]
+            lever = np.cross(a, c - p1)
+            total += chain.mass[leg, k] * lever @ lever + a @ (r @ chain.inertia[leg, k] @ r.T) @ a
+        out.append(total)
+    return float(np.mean(out))
+
+
+__all__ = [
+    "FORMULA",
+    "PHYSICS",
+    "Chain",
+    "Defaults",
+    "Robot",
+    "build",
+    "derive_defaults",
+    "extract_chain",
+    "from_config",
+    "from_spec",
+    "load",
+    "prepare_mjcf",
+    "read_spec",
+    "shipped",
+    "spec_path",
+]
