@@ -216,6 +216,21 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--block", type=_positive_int, default=8, help="grid points per vmap block")
     _add_devices(p)
     p.set_defaults(func=_cmd_sweep)
+
+    # export (issue 20): a config's hard detector as C++ for the robot's control loop.
+    p = sub.add_parser(
+        "export",
+        help="export a config's detector as C++17 (header + CSV driver)",
+        description="Writes DIR/jaxslip_detector.hpp, the config's detector as a header-only "
+        "C++17 class (the flags of jaxslip's runtime, from foot- or joint-level samples, "
+        "contact given or from torques), and DIR/detect_csv.cpp, a driver: g++ -O2 "
+        "-std=c++17 DIR/detect_csv.cpp -o detect_csv; ./detect_csv LOG.csv FLAGS.csv.",
+    )
+    p.add_argument(
+        "--cpp", required=True, metavar="CONFIG", help="config to export (thesis or estimator)"
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    p.set_defaults(func=_cmd_export)
     return parser
 
 
@@ -564,6 +579,31 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             args.block, on_block, args.devices, args.detector,
         )  # fmt: skip
     print(f"wrote {path}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    """``jaxslip export --cpp CONFIG --out DIR``: the C++ header and driver, written atomically."""
+    from jaxslip import data
+    from jaxslip.detect import export_cpp, runtime
+    from jaxslip.model import hyq, kinematics
+
+    out = os.path.abspath(args.out)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InputError("--out", None, f"{args.out} is not a folder")
+    if not os.path.isdir(os.path.dirname(out)):
+        raise InputError("--out", None, f"folder {os.path.dirname(out)} does not exist")
+    for name in (export_cpp.HEADER, export_cpp.DRIVER):
+        data.not_an_input(os.path.join(out, name), "--out", (args.cpp,))
+    config = runtime.load_config(args.cpp)
+    # HyQ's chain until configs record their robot (SPEC §13): then the config's own
+    header, driver = export_cpp.export(
+        config, out, kinematics.leg_chain(), foot_radius_m=hyq.FOOT_RADIUS_M
+    )
+    print(
+        f"wrote {header} and {driver} (detector {config.detector}); "
+        f"build: g++ -O2 -std=c++17 {driver} -o detect_csv"
+    )
     return 0
 
 
