@@ -152,7 +152,8 @@ def main():
                 if level == "joints":
                     p50, p99, mean = python_joint_loop(cfg, log)
                     row.update(python_joint_loop_p50_us=p50, python_joint_loop_p99_us=p99,
-                               python_joint_loop_mean_us=mean)  # fmt: skip
+                               python_joint_loop_mean_us=mean,
+                               ratio_joint_loop_p50=p50 * 1e3 / row["step_p50_ns"])  # fmt: skip
                 row["ratio_p50"] = row["python_stream_p50_us"] * 1e3 / row["step_p50_ns"]
                 row["ratio_mean"] = row["python_stream_mean_us"] * 1e3 / row["step_mean_ns"]
                 rows.append(row)
@@ -160,13 +161,20 @@ def main():
     rows.append({"loadavg_end": os.getloadavg()})
     print(json.dumps(rows[-1]))
     print(f"\n{'detector':10s} {'level':6s} {'C++ p50/p99/mean [us]':>24s} {'batch [us]':>11s} "
-          f"{'Python p50/p99/mean [us]':>26s} {'ratio p50':>9s}")  # fmt: skip
+          f"{'stream p50/p99/mean [us]':>26s} {'ratio':>6s} {'joint loop p50/p99':>19s} "
+          f"{'ratio':>6s}")  # fmt: skip
     for r in rows[1:-1]:
+        loop = (
+            f"{r['python_joint_loop_p50_us']:9.1f}{r['python_joint_loop_p99_us']:10.1f} "
+            f"{r['ratio_joint_loop_p50']:6.0f}"
+            if "ratio_joint_loop_p50" in r
+            else ""
+        )
         print(f"{r['detector']:10s} {r['level']:6s} "
               f"{r['step_p50_ns'] / 1e3:8.3f}{r['step_p99_ns'] / 1e3:8.3f}"
               f"{r['step_mean_ns'] / 1e3:8.3f} {r['batch_best_ns'] / 1e3:11.3f} "
               f"{r['python_stream_p50_us']:8.2f}{r['python_stream_p99_us']:9.2f}"
-              f"{r['python_stream_mean_us']:9.2f} {r['ratio_p50']:9.0f}")  # fmt: skip
+              f"{r['python_stream_mean_us']:9.2f} {r['ratio_p50']:6.0f} {loop}")  # fmt: skip
     if args.out:
         with open(args.out, "a") as f:
             f.writelines(json.dumps(r) + "\n" for r in rows)
