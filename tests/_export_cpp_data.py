@@ -7,7 +7,8 @@
   time stamps) with IMU columns;
 * ``sim_logs``: the stored ``tests/frozen/sim_dataset`` rollouts, foot level with the
   simulator's contact, and joint level (q, qd, q_des, qd_des, tau, gravity, IMU) whose
-  contact the readers estimate from the torques;
+  contact the readers estimate from the torques; for rollout 7 also foot level with
+  contact from the torques and joint level with the simulator's contact;
 * ``configs``: an untuned and a tuned-like config of each exportable detector;
 * ``compile_driver``: ``g++ -O2 -std=c++17`` of an exported ``detect_csv.cpp``.
 """
@@ -64,7 +65,7 @@ def synthetic_logs(n: int = 4000) -> dict[str, dict]:
 
 
 def sim_logs(samples: int | None = None) -> dict[str, dict]:
-    """The frozen sim rollouts (3 x 4 s): ``sim<i>_feet`` and ``sim<i>_joints`` logs."""
+    """The frozen sim rollouts (3 x 4 s): ``sim<i>_feet``, ``sim<i>_joints`` (and two mixed)."""
     with np.load(SIM_DATASET / "chunk_00000.npz") as d:
         arrays = {k: d[k] for k in d.files}
     t = arrays["t"][:samples]
@@ -84,6 +85,11 @@ def sim_logs(samples: int | None = None) -> dict[str, dict]:
         lead = np.minimum(np.arange(n) + Q_DES_LEAD, n - 1)
         out[f"sim{int(r)}_joints"] = {"t": t, "q": q, "qd": qd, "q_des": q[lead],
                                       "qd_des": qd[lead], "tau": get("tau"), **imu}  # fmt: skip
+    # the other two input combinations, on the rollout with the most slips
+    feet, joints = out["sim7_feet"], out["sim7_joints"]
+    torques = {k: joints[k] for k in ("q", "qd", "tau")}
+    out["sim7_feet_torques"] = {k: v for k, v in feet.items() if k != "contact"} | torques
+    out["sim7_joints_contact"] = joints | {"contact": feet["contact"]}
     return out
 
 

@@ -10,11 +10,12 @@ joint level with contact from the torques, the C++ flags must equal
 ``runtime.StreamingDetector``'s fed from ``jaxslip.logs.read_log`` of the same CSV, and
 ``runtime.detect_log``'s.
 
-Foot level, the C++ mirrors the Python steppers operation for operation: their filtered
-signals must be equal bit for bit. Joint level, Python computes the feet and the contact
-in batch JAX (XLA fuses multiply-adds), so signals and forces agree to rounding only; a
-contact that differs is reported (a warning with the count and the forces' distance to
-F_min), and the flags are then compared with the Python stepper fed the C++'s contact.
+With the feet given, the C++ mirrors the Python steppers operation for operation: their
+filtered signals must be equal bit for bit (the contact being the same booleans). Feet
+from joints and contact from torques are computed by Python in batch JAX (XLA fuses
+multiply-adds), so those signals and forces agree to rounding only; a contact that
+differs is reported (a warning with the count and the forces' distance to F_min), and the
+flags are then compared with the Python stepper fed the C++'s contact.
 """
 
 import subprocess
@@ -141,7 +142,8 @@ def test_cpp_flags_equal_python(build, csv_logs, tmp_path, config, log_name):
     cols = read_cpp(tmp_path / "flags.csv")
     slip = cols("slip").astype(bool)
     contact = cols("contact").astype(bool)
-    joint_level = log_name.endswith("_joints")
+    joint_level = "_joints" in log_name  # feet from q, qd (q_des, qd_des)
+    torque_contact = "grf_b" in log  # contact from q, qd, tau
     differ = contact != log["contact"]
     if differ.any():  # the C++ (libm) and XLA forces fell on two sides of F_min
         grf = np.linalg.norm(log["grf_b"], axis=-1)[differ]
@@ -157,14 +159,16 @@ def test_cpp_flags_equal_python(build, csv_logs, tmp_path, config, log_name):
     if log_name == "synthetic_crawl":  # every config flags its slip: more than zeros compared
         assert slip.any()
     for name, values in sig.items():
-        if joint_level:  # feet from JAX kinematics on the Python side
+        if joint_level:  # Python's feet from batch JAX kinematics
             np.testing.assert_allclose(cols(name), values, rtol=1e-11, atol=1e-15)
         else:  # the same double operations: bit for bit
             np.testing.assert_array_equal(cols(name), values, err_msg=name)
-    if joint_level:
+    if torque_contact:
         np.testing.assert_allclose(
             cols("grf_norm"), np.linalg.norm(log["grf_b"], axis=-1), rtol=1e-13
         )
+    else:
+        assert np.isnan(cols("grf_norm")).all()
 
 
 @pytest.mark.parametrize("log_name", ["sim3_joints", "synthetic_trot"])
