@@ -252,6 +252,21 @@ def _build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seconds", type=_positive_float, default=4.0, help="walk length per gait")
     c.add_argument("--no-walk", action="store_true", help="skip the stand and walks (no MJX)")
     c.set_defaults(func=_cmd_robot_check)
+
+    # export (issue 20): a config's hard detector as C++ for the robot's control loop.
+    p = sub.add_parser(
+        "export",
+        help="export a config's detector as C++17 (header + CSV driver)",
+        description="Writes DIR/jaxslip_detector.hpp, the config's detector as a header-only "
+        "C++17 class (the flags of jaxslip's runtime, from foot- or joint-level samples, "
+        "contact given or from torques), and DIR/detect_csv.cpp, a driver: g++ -O2 "
+        "-std=c++17 DIR/detect_csv.cpp -o detect_csv; ./detect_csv LOG.csv FLAGS.csv.",
+    )
+    p.add_argument(
+        "--cpp", required=True, metavar="CONFIG", help="config to export (thesis or estimator)"
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
+    p.set_defaults(func=_cmd_export)
     return parser
 
 
@@ -646,6 +661,35 @@ def _cmd_robot_check(args: argparse.Namespace) -> int:
 
     ok = robot_check.check(args.spec, seconds=args.seconds, walk=not args.no_walk, out=print)
     return 0 if ok else 1
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    """``jaxslip export --cpp CONFIG --out DIR``: the C++ header and driver, written atomically."""
+    from jaxslip import files
+    from jaxslip.detect import export_cpp, runtime
+
+    out = os.path.abspath(args.out)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InputError("--out", None, f"{args.out} is not a folder")
+    if not os.path.isdir(os.path.dirname(out)):
+        raise InputError("--out", None, f"folder {os.path.dirname(out)} does not exist")
+    for name in (export_cpp.HEADER, export_cpp.DRIVER):
+        files.not_an_input(os.path.join(out, name), "--out", (args.cpp,))
+    config = runtime.load_config(args.cpp)
+    robot = config.robot
+    if robot is None:  # a config written before robots were recorded: HyQ's, as then
+        from jaxslip import robots
+
+        robot = robots.load(robots.DEFAULT)
+        print(f"{args.cpp}: note: the config records no robot; exporting with {robot.name}'s")
+    header, driver = export_cpp.export(
+        config, out, robot.chain, robot.gravity_mps2, foot_radius_m=robot.foot_radius_m
+    )
+    print(
+        f"wrote {header} and {driver} (detector {config.detector}); "
+        f"build: g++ -O2 -std=c++17 {driver} -o detect_csv"
+    )
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
