@@ -271,11 +271,14 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def _add_robot(p: argparse.ArgumentParser, what: str = "the robot") -> None:
+    from jaxslip import robots  # light: numpy and the spec reader, no JAX or MuJoCo
+
     p.add_argument(
         "--robot",
         metavar="NAME|SPEC",
-        default="hyq",
-        help=f"{what}: a shipped robot (hyq, go1) or a robot spec file (default: hyq)",
+        default=robots.DEFAULT,
+        help=f"{what}: a shipped robot ({', '.join(robots.shipped())}) or a robot spec file "
+        f"(README \"Your robot\"; default: {robots.DEFAULT})",
     )
 
 

@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from jaxslip import data, files, schema
+from jaxslip import data, files, robots, schema
 from jaxslip.errors import InputError
 
 DEFAULTS = {
@@ -40,7 +40,7 @@ DEFAULTS = {
     "grid": "default",  # grid search in the tuning report: "default" (the detector's) or None
     "detector": "estimator",  # the detector tuned and exported to tuned.json
     "compare_thesis": True,  # also tune the thesis detector for the held-out table
-    "robot": "hyq",  # a shipped robot's name or a robot spec file (jaxslip.robots)
+    "robot": robots.DEFAULT,  # a shipped robot's name or a robot spec file
 }
 
 SMALL_GRIDS = {  # grid searches small enough for a CPU demo

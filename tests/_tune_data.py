@@ -86,18 +86,20 @@ def rollout(rng, n, gait="crawl", n_slips=3, noise=0.02, valid=True):
     }
 
 
-def write_dataset(path, seed=0, rollouts=8, samples=2000, invalid=(), chunk=4):
+def write_dataset(path, seed=0, rollouts=8, samples=2000, invalid=(), chunk=4, robot=None):
     """Writes a synthetic dataset (crawl and trot alternating) with DatasetWriter.
 
     Args:
       invalid: indices of rollouts marked invalid (``valid = False``).
+      robot: a ``Robot`` to record in the manifest (default: none, as datasets
+        written before robots were recorded).
     """
     rng = np.random.default_rng(seed)
-    writer = DatasetWriter(
-        path,
-        {"scenario": "synthetic", "seed": seed, "rollouts": rollouts, "seconds": samples * DT,
-         "config": {}, "labels": {"v_slip": 0.05}},
-    )  # fmt: skip
+    head = {"scenario": "synthetic", "seed": seed, "rollouts": rollouts, "seconds": samples * DT,
+            "config": {}, "labels": {"v_slip": 0.05}}  # fmt: skip
+    if robot is not None:
+        head["robot"] = robot.to_config()
+    writer = DatasetWriter(path, head)
     t = np.arange(samples) * DT
     for c, first in enumerate(range(0, rollouts, chunk)):
         idx = list(range(first, min(first + chunk, rollouts)))

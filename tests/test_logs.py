@@ -151,7 +151,8 @@ def write_csv(path, log, drop=(), edit=None):
                 continue
             names.append(name)
             cols.append(value.reshape(len(log["t"]), -1)[:, j] if key != "t" else value)
-    lines = [",".join(names)] + [",".join(repr(float(c[k])) for c in cols) for k in range(N)]
+    n = len(log["t"])
+    lines = [",".join(names)] + [",".join(repr(float(c[k])) for c in cols) for k in range(n)]
     if edit:
         lines = edit(lines)
     path.write_text("\n".join(lines) + "\n")

@@ -587,7 +587,7 @@ def read_spec(path: str | os.PathLike) -> dict:
 
 
 def load(name_or_path: str | os.PathLike) -> Robot:
-    """The robot of a shipped name (``"hyq"``) or of a spec file / folder (cached).
+    """The robot of a shipped name (``hyq``, ``go1``) or of a spec file / folder (cached).
 
     Raises:
       InputError: a bad spec or an MJCF that does not match it, naming the field.
