@@ -59,12 +59,22 @@ def test_metrics_on_hand_made_flags():
     assert set(m["per_leg"]) == {"LF", "RF", "LH", "RH"}
 
 
-def test_flag_high_before_event_is_not_a_detection():
+def test_flag_high_long_before_event_is_not_a_detection():
     b = hand_batch()
     flags = np.zeros(b.label.shape, bool)
-    flags[0, 990:1100, 0] = True  # already high when the event starts: no rise inside it
+    flags[0, 975:1100, 0] = True  # rose 25 ms before the event: no rise inside it, too early
     m = evaluate.flag_metrics(flags, b)
     assert m["event_recall"] == 0.0 and m["latency_ms_median"] is None
+    assert m["per_leg"]["LF"]["false_alarms_per_min"] > 0
+
+
+def test_flag_rising_just_before_event_is_an_early_detection():
+    b = hand_batch()
+    flags = np.zeros(b.label.shape, bool)
+    flags[0, 990:1100, 0] = True  # rose 10 ms before the event and stays up into it
+    m = evaluate.flag_metrics(flags, b)
+    assert m["event_recall"] == pytest.approx(0.5) and m["latency_ms_median"] == pytest.approx(-10)
+    assert m["false_alarms_per_min"] == 0.0
 
 
 def test_cli_evaluate_writes_spec_keys(tmp_path, capsys):

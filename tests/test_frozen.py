@@ -7,7 +7,9 @@ stored, so later simulator changes do not move them) and on a synthetic dataset.
 The new code computes the same things through the protocol: runtime batch and
 streaming flags, evaluation flags in float64, Focchi rules, tuner calibration,
 hard flags, soft losses, sweep counts. Hard flags must be identical; signals and
-thresholds equal to float64 (float32 for the tuner) rounding.
+thresholds equal to float64 (float32 for the tuner) rounding. Event-level metrics are
+compared under the old event rule (no early detections) and, for the ones SPEC §9's
+early-detection rule moves, against ``tests/frozen/early_rule.json``.
 """
 
 import json
@@ -18,12 +20,18 @@ import numpy as np
 import pytest
 from frozen.make_frozen import CONFIGS, GPU_TUNED, STRIDE, dataset_logs, synthetic_logs
 
-from jaxslip.detect import core, focchi, runtime, thesis
+from jaxslip.detect import core, focchi, metrics, runtime, thesis
 from jaxslip.tune import dataset, evaluate, sweep, tuner
 from jaxslip.tune import loss as loss_mod
 
 HERE = pathlib.Path(__file__).resolve().parent / "frozen"
 SIM = HERE / "sim_dataset"
+# the event-level metrics SPEC §9's early-detection rule changes (its "note" says why)
+EARLY_RULE = {
+    k: np.array(v, float)
+    for k, v in json.loads((HERE / "early_rule.json").read_text()).items()
+    if k.startswith("ds/")
+}
 
 
 @pytest.fixture(scope="module")
@@ -96,13 +104,33 @@ def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
     np.testing.assert_array_equal(batch.log["contact"], r("contact"))
 
     # evaluation, float64, as the runtime runs it
+    values = lambda m: np.array([np.nan if m[k] is None else m[k]  # noqa: E731
+                                 for k in evaluate.METRIC_KEYS])  # fmt: skip
+    dt = float(batch.t[1] - batch.t[0])
+    flags_config = {}
     for cname, cfg in configs.items():
         for mode, calibration in (("config", "config"), ("percentile", "log")):
             flags = evaluate.detector_flags(cfg.det, cfg.params, batch, calibration)
             np.testing.assert_array_equal(flags, r(f"{cname}/{mode}/slip"), err_msg=cname + mode)
-        m = evaluate.evaluate_config(cfg, batch)
-        got = np.array([np.nan if m[k] is None else m[k] for k in evaluate.METRIC_KEYS])
+            if mode == "config":
+                flags_config[cname] = flags
+        # metrics: the old event rule (no early detections) gives the frozen numbers; SPEC §9's
+        # early-detection rule moves c3's event-level ones (early_rule.json says which and why)
+        old_rule = metrics.detection_metrics(
+            flags_config[cname],
+            batch.label,
+            batch.stance,
+            dt,
+            metrics.MERGE_GAP_S,
+            metrics.MIN_DURATION_S,
+            0.0,
+        )
+        got = values(evaluate.metrics_dict(old_rule[1]))
         np.testing.assert_allclose(got, r(f"{cname}/metrics"), rtol=1e-12, equal_nan=True)
+        key = f"ds/{name}/{cname}/metrics"
+        want = EARLY_RULE.get(key, ref[key])
+        got = values(evaluate.evaluate_config(cfg, batch))
+        np.testing.assert_allclose(got, want, rtol=1e-12, equal_nan=True, err_msg=key)
 
     # Focchi's rules through the protocol
     one = focchi.ONE_LEG

@@ -69,16 +69,82 @@ def test_metrics_hand_computed(metrics_jit):
     )
 
 
-def test_flag_high_before_event_is_not_a_rise_inside_it(metrics_jit):
-    n = 60
+def _one_event(*flag_runs, n=120):
+    """LF with one event at samples [50, 70), all legs in stance; flags on LF."""
     stance = np.ones((n, 4), bool)
     label = np.zeros((n, 4), bool)
-    label[20:40, 0] = True
+    label[50:70, 0] = True
     pred = np.zeros((n, 4), bool)
-    pred[15:40, 0] = True  # rose before the event
+    for a, b in flag_runs:
+        pred[a:b, 0] = True
+    return pred, label, stance
+
+
+def test_rise_15ms_before_staying_up_is_an_early_detection(metrics_jit):
+    pred, label, stance = _one_event((35, 60))  # rises 15 ms ahead, up into the event
+    per_leg, pooled = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    assert per_leg.event_recall[0] == 1.0
+    np.testing.assert_allclose(per_leg.latency_median_s[0], -0.015, rtol=1e-5)
+    np.testing.assert_allclose(pooled.latency_p95_s, -0.015, rtol=1e-5)
+    assert per_leg.false_alarms_per_stance_min[0] == 0.0
+    np.testing.assert_allclose(per_leg.flagged_fraction[0], 10 / 20)
+    # the samples before the event are still sample-level false positives
+    np.testing.assert_array_equal(per_leg.fp, [15, 0, 0, 0])
+    d = metrics.event_detection(pred[:, 0], label[:, 0], DT, 0.003, 0.005)
+    np.testing.assert_array_equal(np.nonzero(d.early_rise)[0], [35])
+    assert bool(d.early[50]) and bool(d.detected[50]) and not d.outside_rise.any()
+
+
+def test_rise_exactly_20ms_before_counts_21ms_does_not(metrics_jit):
+    for start, detected in ((30, 1.0), (29, 0.0)):
+        pred, label, stance = _one_event((start, 60))
+        per_leg, _ = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+        assert per_leg.event_recall[0] == detected, start
+        assert (per_leg.false_alarms_per_stance_min[0] > 0) == (not detected), start
+
+
+def test_rise_25ms_before_is_a_false_alarm_and_a_miss(metrics_jit):
+    pred, label, stance = _one_event((25, 60))  # 25 ms ahead, up into the event
     per_leg, _ = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    assert per_leg.event_recall[0] == 0.0 and np.isnan(per_leg.latency_median_s[0])
+    stance_min = (120 - 20) * DT / 60
+    np.testing.assert_allclose(per_leg.false_alarms_per_stance_min[0], 1 / stance_min, rtol=1e-5)
+    np.testing.assert_allclose(per_leg.flagged_fraction[0], 10 / 20)
+    # with a rise inside as well, the event is detected by that one; the early rise stays false
+    pred, label, stance = _one_event((25, 55), (60, 65))
+    per_leg, _ = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    assert per_leg.event_recall[0] == 1.0
+    np.testing.assert_allclose(per_leg.latency_median_s[0], 0.010, rtol=1e-5)
+    np.testing.assert_allclose(per_leg.false_alarms_per_stance_min[0], 1 / stance_min, rtol=1e-5)
+
+
+def test_rise_10ms_before_that_drops_before_the_event_is_a_false_alarm(metrics_jit):
+    pred, label, stance = _one_event((40, 48))  # up 10 ms ahead, down 2 ms before the start
+    per_leg, _ = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    assert per_leg.event_recall[0] == 0.0
+    stance_min = (120 - 20) * DT / 60
+    np.testing.assert_allclose(per_leg.false_alarms_per_stance_min[0], 1 / stance_min, rtol=1e-5)
+    # ... and a re-rise inside the event detects it, the early one still a false alarm
+    pred, label, stance = _one_event((40, 48), (52, 60))
+    per_leg, _ = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    assert per_leg.event_recall[0] == 1.0
+    np.testing.assert_allclose(per_leg.latency_median_s[0], 0.002, rtol=1e-5)
+    np.testing.assert_allclose(per_leg.false_alarms_per_stance_min[0], 1 / stance_min, rtol=1e-5)
+
+
+def test_early_rise_in_swing_detects_without_a_false_alarm(metrics_jit):
+    pred, label, stance = _one_event((38, 60))
+    stance[:45, 0] = False  # the foot touches down 5 ms before the event, after the rise
+    per_leg, _ = metrics_jit(pred, label, stance, DT, 0.003, 0.005)
+    assert per_leg.event_recall[0] == 1.0 and per_leg.false_alarms_per_stance_min[0] == 0.0
+    np.testing.assert_allclose(per_leg.latency_median_s[0], -0.012, rtol=1e-5)
+
+
+def test_early_window_is_a_parameter(metrics_jit):
+    pred, label, stance = _one_event((35, 60))
+    jit = jax.jit(metrics.detection_metrics, static_argnums=(3, 4, 5, 6))
+    per_leg, _ = jit(pred, label, stance, DT, 0.003, 0.005, 0.0)  # the old rule
     assert per_leg.event_recall[0] == 0.0 and per_leg.false_alarms_per_stance_min[0] > 0
-    np.testing.assert_allclose(per_leg.flagged_fraction[0], 1.0)
 
 
 def test_metrics_pool_over_rollouts(metrics_jit, rng):

@@ -6,14 +6,18 @@ Definitions, per leg and pooled over legs (and over any leading rollout axes):
   TP/(TP+FN), F1 (NaN where a denominator is 0), against the per-step labels;
 * events: maximal runs of the label after gap merging and minimum-duration
   filtering (``slip_events``);
-* event recall: fraction of events inside which the flag *rises* (a 0 → 1
-  edge at a sample of the event; a flag already high when the event starts
-  counts as a rise at the event's first sample only if it rose there);
-* detection latency: event start → first rise inside it [s], median and 95th
-  percentile over detected events;
+* event recall: fraction of events the flag detects (``event_detection``, the
+  one place the rule is written): the flag *rises* (a 0 → 1 edge) at a sample
+  of the event, or it rose at most ``early_s`` (20 ms) before the event's
+  first sample and stays up into it — an early detection, with negative
+  latency (the label is a speed threshold; a detector may see the foot start
+  to move first);
+* detection latency: event start → the detecting rise [s] (negative for an
+  early detection), median and 95th percentile over detected events;
 * flagged fraction: flagged samples / samples of each event, averaged over events;
 * false alarms per stance-minute: flag rises at stance samples outside any
-  event, per minute of stance outside events.
+  event that are not an event's early detection (re-rises after an event
+  included: a robot reacts to each), per minute of stance outside events.
 
 Time is uniformly sampled with interval ``dt`` here (simulated rollouts).
 """
@@ -26,6 +30,7 @@ from jax import lax
 
 MERGE_GAP_S = 0.005  # default: gaps shorter than 5 ms inside an event are merged
 MIN_DURATION_S = 0.010  # default: events shorter than 10 ms are dropped
+EARLY_S = 0.020  # default: a rise at most 20 ms before an event that stays up into it detects it
 _STEP_TOL = 1e-6  # tolerance, in steps, when converting durations to step counts
 
 
@@ -82,6 +87,96 @@ def slip_events(
     return merged & (end - start + 1 >= min_duration_s / dt - _STEP_TOL)
 
 
+class EventDetection(NamedTuple):
+    """SPEC §9's detection rule on one leg's (T,) stream, per sample (``event_detection``).
+
+    Attributes:
+      events: (T,) bool, the SPEC §8 event mask (``slip_events``).
+      event_start: (T,) bool, True at each event's first sample.
+      event_end: (T,) int, at event samples the index of the event's last sample.
+      rise: (T,) bool, the flag's 0 → 1 edges (a flag up at sample 0 rose there).
+      detected: (T,) bool, at event starts: the event is detected.
+      latency_s: (T,) at detected event starts the latency [s] (event start →
+        the detecting rise; negative for an early detection), NaN elsewhere.
+      early: (T,) bool, at event starts: detected by a rise before the event.
+      early_rise: (T,) bool, rises outside events that are an event's early
+        detection (never false alarms).
+      outside_rise: (T,) bool, every other rise outside events: the false
+        alarms where the leg is in stance.
+    """
+
+    events: jax.Array
+    event_start: jax.Array
+    event_end: jax.Array
+    rise: jax.Array
+    detected: jax.Array
+    latency_s: jax.Array
+    early: jax.Array
+    early_rise: jax.Array
+    outside_rise: jax.Array
+
+
+def event_detection(
+    pred: jax.Array,
+    label: jax.Array,
+    dt: float,
+    merge_gap_s: float = MERGE_GAP_S,
+    min_duration_s: float = MIN_DURATION_S,
+    early_s: float = EARLY_S,
+) -> EventDetection:
+    """Which events a leg's flags detect, with which rise, and which rises are false (SPEC §9).
+
+    An event (``slip_events``) is detected if the flag rises at one of its
+    samples (latency: first such rise − event start ≥ 0), or if the flag is up
+    at the event's first sample in a run of flags that rose at most
+    ``early_s`` before it (n dt ≤ early_s, n the samples between rise and
+    start; latency −n dt). Such an early rise is the event's detection, not a
+    false alarm; a rise further ahead, or one whose flag drops before the
+    event starts, is a rise outside events like any other. When both apply
+    the early rise is the detection (the first flag the robot acts on). A flag
+    that rose inside an event and stays up through a gap into the next event,
+    at most ``early_s`` before it, detects that one too (it never dropped).
+
+    Args:
+      pred: (T,) bool flags.
+      label: (T,) bool per-step labels.
+      dt: sample interval [s].
+      merge_gap_s: gaps in the labels shorter than this are merged [s] (``slip_events``).
+      min_duration_s: events shorter than this are dropped [s] (``slip_events``).
+      early_s: how long before an event a rise that stays up into it may come [s].
+
+    Returns:
+      ``EventDetection``.
+    """
+    pred, label = jnp.asarray(pred, bool), jnp.asarray(label, bool)
+    n = pred.shape[0]
+    idx = jnp.arange(n)
+    events = slip_events(label, dt, merge_gap_s, min_duration_s)
+    _, end, is_start = _runs(events)
+    p_start, p_end, rise = _runs(pred)  # flag runs (valid where pred)
+    early_n = early_s / dt + _STEP_TOL  # rise at most this many samples ahead
+    first_rise = lax.cummin(jnp.where(rise & events, idx, n), reverse=True)
+    inside = is_start & (first_rise <= end)
+    early = is_start & pred & (p_start < idx) & (idx - p_start <= early_n)
+    detected = inside | early
+    lag = jnp.where(early, p_start - idx, first_rise - idx)
+    latency = jnp.where(detected, lag * dt, jnp.nan)
+    next_start = lax.cummin(jnp.where(is_start, idx, n), reverse=True)
+    early_rise = (rise & ~events & (next_start < n) & (next_start - idx <= early_n)
+                  & (p_end >= next_start))  # fmt: skip
+    return EventDetection(
+        events=events,
+        event_start=is_start,
+        event_end=end,
+        rise=rise,
+        detected=detected,
+        latency_s=latency,
+        early=early,
+        early_rise=early_rise,
+        outside_rise=rise & ~events & ~early_rise,
+    )
+
+
 class _StreamCounts(NamedTuple):
     tp: jax.Array
     fp: jax.Array
@@ -94,17 +189,14 @@ class _StreamCounts(NamedTuple):
     stance_outside_s: jax.Array
 
 
-def _stream_counts(pred, label, stance, dt, merge_gap_s, min_duration_s) -> _StreamCounts:
+def _stream_counts(pred, label, stance, dt, merge_gap_s, min_duration_s,
+                   early_s=EARLY_S) -> _StreamCounts:  # fmt: skip
     """Counts and per-event values of one leg's (T,) stream."""
     pred, label, stance = (jnp.asarray(x, bool) for x in (pred, label, stance))
     n = pred.shape[0]
     idx = jnp.arange(n)
-    events = slip_events(label, dt, merge_gap_s, min_duration_s)
-    _, end, is_start = _runs(events)
-    rise = pred & ~_shift_right(pred, False)
-    first_rise = lax.cummin(jnp.where(rise & events, idx, n), reverse=True)
-    detected = is_start & (first_rise <= end)
-    latency = jnp.where(detected, (first_rise - idx) * dt, jnp.nan)
+    d = event_detection(pred, label, dt, merge_gap_s, min_duration_s, early_s)
+    events, end, is_start = d.events, d.event_end, d.event_start
     flagged_cum = jnp.cumsum(pred & events)
     end_c = jnp.clip(end, 0, n - 1)
     flagged = flagged_cum[end_c] - jnp.where(idx > 0, flagged_cum[jnp.maximum(idx - 1, 0)], 0)
@@ -115,10 +207,10 @@ def _stream_counts(pred, label, stance, dt, merge_gap_s, min_duration_s) -> _Str
         fp=jnp.sum(stance & pred & ~label),
         fn=jnp.sum(stance & ~pred & label),
         n_events=jnp.sum(is_start),
-        n_detected=jnp.sum(detected),
-        latency_s=latency,
+        n_detected=jnp.sum(d.detected),
+        latency_s=d.latency_s,
         flagged_fraction=fraction,
-        false_alarms=jnp.sum(rise & outside),
+        false_alarms=jnp.sum(d.outside_rise & stance),
         stance_outside_s=jnp.sum(outside) * dt,
     )
 
@@ -130,9 +222,11 @@ class Metrics(NamedTuple):
       precision, recall, f1: sample level over stance samples (NaN if undefined).
       event_recall: detected events / events (NaN if no event).
       n_events: number of events.
-      latency_median_s, latency_p95_s: event start → first rise [s] (NaN if none detected).
+      latency_median_s, latency_p95_s: event start → detecting rise [s], negative for
+        early detections (NaN if none detected).
       flagged_fraction: mean over events of the flagged fraction of the event.
-      false_alarms_per_stance_min: rises outside events per stance-minute outside events.
+      false_alarms_per_stance_min: rises in stance outside events, early detections
+        excepted, per stance-minute outside events.
       tp, fp, fn: stance sample counts.
     """
 
@@ -189,6 +283,7 @@ def detection_metrics(
     dt: float,
     merge_gap_s: float = MERGE_GAP_S,
     min_duration_s: float = MIN_DURATION_S,
+    early_s: float = EARLY_S,
 ) -> tuple[Metrics, Metrics]:
     """SPEC §9 metrics of slip flags against ground-truth labels, per leg and pooled.
 
@@ -200,6 +295,8 @@ def detection_metrics(
       dt: sample interval [s].
       merge_gap_s: gaps in the labels shorter than this are merged [s] (``slip_events``).
       min_duration_s: events shorter than this are dropped [s] (``slip_events``).
+      early_s: a rise at most this long before an event that stays up into it
+        detects the event (``event_detection``) [s].
 
     Returns:
       (per_leg, pooled): ``Metrics`` with (4,) fields pooled over rollouts, and
@@ -209,7 +306,7 @@ def detection_metrics(
     flat = [x.reshape((-1,) + x.shape[-2:]) for x in (pred, label, stance)]  # (N, T, 4)
 
     def stream(p, lab, s):
-        return _stream_counts(p, lab, s, dt, merge_gap_s, min_duration_s)
+        return _stream_counts(p, lab, s, dt, merge_gap_s, min_duration_s, early_s)
 
     # Leg-major results: counts (4, N), per-sample values (4, N, T).
     per_stream = jax.vmap(jax.vmap(stream), in_axes=(2, 2, 2))(*flat)
