@@ -102,8 +102,10 @@ def _build_parser() -> argparse.ArgumentParser:
         help="tune a detector on a dataset and export a config",
         description="Tunes a detector's parameters (soft form, optax; thesis: m, p, ε_p and "
         "the low-pass cut-off) against the dataset's slip labels on training rollouts, with "
-        "early stopping on the validation F1 of the hard detector; exports the SPEC §12 "
-        "config with calibrated thresholds (thesis: ε_v) from the training rollouts.",
+        "early stopping on the validation F1 of the hard detector (ties broken by the "
+        "validation loss); exports the SPEC §12 config with calibrated thresholds (thesis: "
+        "ε_v) from the training rollouts, and says when no check beat the starting point "
+        "(the config then equals it).",
     )
     _add_detector(p)
     src = p.add_mutually_exclusive_group(required=True)
@@ -464,6 +466,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     timing = summary["timing_s"] if sim_s is None else {"simulate": sim_s, **summary["timing_s"]}
     print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items()))
     print(f"tuned {m['detector']}: {_format_params(m['params'])}")
+    print(summary["outcome"])
     if "comparison" in summary:
         for name, r in summary["comparison"]["methods"].items():
             print(f"  {name}: F1 {r['f1'] or 0:.3f}, event recall {r['event_recall'] or 0:.3f}")

@@ -230,6 +230,43 @@ def test_tuner_improves_bad_start_and_is_reproducible(synth):
     assert r.val_metrics["f1"] == pytest.approx(max(r.history["val_f1"]), abs=1e-6)
 
 
+def test_better_breaks_f1_ties_by_the_validation_loss():
+    assert tuner.better(0.91, 0.50, 0.90, 0.10)  # higher F1 wins whatever the loss
+    assert not tuner.better(0.89, 0.01, 0.90, 0.10)
+    assert tuner.better(0.90, 0.09, 0.90, 0.10)  # F1 tied: lower loss is better
+    assert not tuner.better(0.90, 0.11, 0.90, 0.10)
+    assert not tuner.better(0.90, 0.10 - 1e-8, 0.90, 0.10)  # rounding is not progress
+
+
+def test_flat_validation_is_reported_unchanged(synth):
+    """Validation flat from the start (parameters that barely move): the result is the start."""
+    _, _, train, val = synth
+    cfg = tuner.TunerConfig(steps=40, learning_rate=1e-9, eval_every=5, patience=3)
+    r = tuner.tune(DET, train, val, BAD_START, cfg)
+    assert len(set(r.history["val_f1"])) == 1  # flat
+    assert r.unchanged and r.best_step == 0 and r.steps_run == 15  # 3 checks without gain
+    assert r.outcome().startswith("unchanged: the config equals its starting point")
+    for name in core.tunable_names(DET):
+        np.testing.assert_allclose(getattr(r.params, name), getattr(BAD_START, name), rtol=1e-6)
+    improved = tuner.tune(DET, train, val, BAD_START, tuner.TunerConfig(
+        steps=60, eval_every=10, patience=6, batch_rollouts=3, seed=1))  # fmt: skip
+    assert not improved.unchanged and improved.outcome().startswith("tuned: validation F1")
+
+
+def test_f1_ties_do_not_stop_the_search_before_the_parameters_move(synth, monkeypatch):
+    """With every check's F1 tied, the validation loss picks a later check and resets patience."""
+    _, _, train, val = synth
+    real = tuner.hard_metrics
+    monkeypatch.setattr(tuner, "hard_metrics", lambda *a, **k: real(*a, **k) | {"f1": 0.5})
+    cfg = tuner.TunerConfig(steps=40, eval_every=5, patience=2, batch_rollouts=3, seed=1)
+    r = tuner.tune(DET, train, val, BAD_START, cfg)
+    assert set(r.history["val_f1"]) == {0.5}
+    assert not r.unchanged and r.best_step > 0, r.history["val_loss"]
+    i = r.history["eval_step"].index(r.best_step)
+    assert r.history["val_loss"][i] == min(r.history["val_loss"]) < r.history["val_loss"][0]
+    assert "loss (F1 tied)" in r.outcome()
+
+
 def test_export_round_trips_through_runtime(synth, tmp_path):
     _, loaded, train, val = synth
     p = core.make_params(DET, margin_m=0.2, eps_v_percentile=92.0, eps_p=0.003,
@@ -352,13 +389,34 @@ def test_cli_tune_writes_config_and_report(synth, tmp_path, capsys):
     assert 0.0 <= prov["validation_metrics"]["f1"] <= 1.0
     assert set(prov["timing_s"]) == {"load", "tune", "calibrate_and_validate"}
     assert all(v > 0 for v in prov["timing_s"].values())
-    assert "time: load " in capsys.readouterr().out
+    assert prov["tuner"]["unchanged"] == (prov["tuner"]["best_step"] == 0)
+    assert prov["tuner"]["outcome"].split(":")[0] in ("tuned", "unchanged")
+    printed = capsys.readouterr().out
+    assert "time: load " in printed and prov["tuner"]["outcome"] in printed
     summary = json.loads((rep / "report.json").read_text())
     methods = summary["comparison"]["methods"]
     assert {"tuned", "Focchi multi-leg (eps 1 m/s)"} <= set(methods)
     assert "per_leg" in methods["tuned"]
     for name in ("curves.png", "pr_curve.png", "report.md"):
         assert (rep / name).stat().st_size > 100
+
+
+def test_cli_tune_says_when_the_config_is_its_starting_point(synth, tmp_path, capsys):
+    d, *_ = synth
+    out = tmp_path / "tuned.json"
+    rc = cli.main(["tune", "--data", str(d), "--out", str(out), "--contact", "true",
+                   "--steps", "20", "--lr", "1e-9", "--eval-every", "5", "--patience", "2",
+                   "--batch-rollouts", "3"])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert "unchanged: the config equals its starting point" in printed
+    cfg = runtime.load_config(out)
+    assert cfg.provenance["tuner"]["unchanged"] is True
+    assert cfg.provenance["tuner"]["outcome"].startswith("unchanged")
+    assert cfg.provenance["tuner"]["best_step"] == 0
+    start = core.make_params(DET)
+    for name in core.tunable_names(DET):
+        np.testing.assert_allclose(getattr(cfg.params, name), getattr(start, name), rtol=1e-6)
 
 
 def test_cli_tune_another_detector(synth, tmp_path, capsys):

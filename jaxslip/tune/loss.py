@@ -59,6 +59,12 @@ def weighted_ce_loss(flags: jax.Array, label: jax.Array, stance: jax.Array) -> j
     return jnp.sum(ce) / jnp.maximum(jnp.sum(w), 1.0)
 
 
+def flag_loss(kind: str, flags: jax.Array, label: jax.Array, stance: jax.Array) -> jax.Array:
+    """The loss ``kind`` (``LOSSES``) of (soft) flags against the labels over stance samples."""
+    fn = soft_f1_loss if kind == "soft_f1" else weighted_ce_loss
+    return fn(flags, label, stance)
+
+
 def signals(det: core.Detector, batch: Batch, params, temperature=None):
     """The detector's signals of every rollout of ``batch`` (leading axis N)."""
     return core.batch_signals(det, batch.t, batch.log, params, temperature)
@@ -173,5 +179,4 @@ def loss(
         sig = jax.vmap(one)(dict(batch.log), batch.t, carry)
     params = det.calibrate(sig, params)
     flags = core.batch_flags(det, sig, params, temperatures)
-    fn = soft_f1_loss if kind == "soft_f1" else weighted_ce_loss
-    return fn(flags, batch.label, batch.stance), params
+    return flag_loss(kind, flags, batch.label, batch.stance), params

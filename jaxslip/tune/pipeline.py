@@ -111,7 +111,10 @@ def tune_dataset(
       detector: the registered detector to tune.
 
     Returns:
-      The summary dict (also ``report.json`` when ``report_dir`` is given).
+      The summary dict (also ``report.json`` when ``report_dir`` is given);
+      ``unchanged`` is True (and ``outcome`` says so, as the config's
+      ``provenance.tuner`` does) when no validation check beat the starting
+      parameters, so the exported config holds them.
     """
     det = registry.get(detector, "tune", "detector")
     stage = on_stage or (lambda _s: None)
@@ -158,6 +161,9 @@ def tune_dataset(
                 "loss": config.loss,
                 "steps_run": result.steps_run,
                 "best_step": result.best_step,
+                "unchanged": result.unchanged,
+                "outcome": result.outcome(),
+                "val_temperature": config.validation_temperature(),
                 "learning_rate": config.learning_rate,
                 "temperature": [config.temperature_start, config.temperature_end],
                 "batch_rollouts": config.batch_rollouts,
@@ -193,6 +199,8 @@ def tune_dataset(
         "split": f"{len(tr)} training / {len(va)} validation rollouts (valid), "
         f"{loaded.n_invalid} invalid dropped; contact input: {contact_source}",
         "tuned": cfg.to_json() | {"provenance": None},
+        "unchanged": result.unchanged,
+        "outcome": result.outcome(),
         "timing_s": provenance["timing_s"],
         "history": result.history,
         "soft_hard_agreement": tuner.soft_hard_agreement(

@@ -207,7 +207,10 @@ def _fmt(x, digits=3) -> str:
 def markdown(summary: dict) -> str:
     """The report as Markdown (comparison table, per-leg table, times)."""
     lines = ["# jaxslip tune report", ""]
-    lines += [f"- data: `{summary['data']}`; {summary['split']}", ""]
+    lines += [f"- data: `{summary['data']}`; {summary['split']}"]
+    if "outcome" in summary:
+        lines.append(f"- {summary['outcome']}")
+    lines.append("")
     cols = ("f1", "precision", "recall", "event_recall", "latency_ms_median",
             "latency_ms_p95", "false_alarms_per_min")  # fmt: skip
     lines += ["## Validation rollouts", "", "| method | " + " | ".join(cols) + " |",

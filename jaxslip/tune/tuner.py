@@ -14,8 +14,14 @@ Temperature: geometric schedule T_k = T_0 (T_end / T_0)^(k / (K − 1)); T_end
 is small enough that soft and hard flags agree on almost every sample
 (``soft_hard_agreement`` measures it). Every ``eval_every`` steps the *hard*
 detector is run on the validation rollouts, calibrated on the training
-rollouts; the parameters with the best validation F1 are kept and tuning
-stops after ``patience`` evaluations without improvement.
+rollouts, and the soft loss is computed on them at one fixed temperature
+(``TunerConfig.val_temperature``). A check is better than the best so far if
+its validation F1 is higher, or equal with a lower validation loss
+(``better``): F1 on a small validation set is a step function of the
+parameters, and ties on it must not end the search before the parameters have
+moved. The best check's parameters are kept (step 0: the start) and tuning
+stops after ``patience`` checks without a better one. When no check beats the
+start, ``TuneResult.unchanged`` says so: the result *is* the starting point.
 
 Everything is reproducible from ``TunerConfig.seed`` (rollout minibatches are
 drawn from it; the train/validation split has its own seed).
@@ -56,7 +62,8 @@ class TunerConfig:
       temperature_start: T_0, relative to the detector's soft scales.
       temperature_end: T_end.
       eval_every: steps between validation evaluations of the hard detector.
-      patience: evaluations without improvement of validation F1 before stopping.
+      patience: evaluations without a better one (``better``: higher validation F1,
+        or equal F1 and lower validation loss) before stopping.
       batch_rollouts: training rollouts per step (None: all); with windows,
         windows per step.
       seed: seed of the minibatch draws.
@@ -71,6 +78,9 @@ class TunerConfig:
         (default) moves the four together (``tie_legs``): hind-leg slips are
         rare in ``random``, and four free thresholds learnt to ignore them
         (held-out RH F1 0.20 free, 0.84 tied; BENCHMARKS.md).
+      val_temperature: the fixed relative temperature of the validation loss
+        (the secondary criterion of ``better``); None: the schedule's geometric
+        middle √(T_0 T_end), soft enough to rank parameters whose hard flags tie.
     """
 
     steps: int = 200
@@ -85,6 +95,7 @@ class TunerConfig:
     window_s: float | None = None
     burn_in_s: float = 0.2
     per_leg: bool = False
+    val_temperature: float | None = None
 
     def __post_init__(self):
         if self.loss not in loss_mod.LOSSES:
@@ -95,6 +106,32 @@ class TunerConfig:
             raise ValueError("need 0 < temperature_end <= temperature_start")
         if self.window_s is not None and not 0.0 <= self.burn_in_s < self.window_s:
             raise ValueError("need 0 <= burn_in_s < window_s")
+        if self.val_temperature is not None and not self.val_temperature > 0.0:
+            raise ValueError("need val_temperature > 0")
+
+    def validation_temperature(self) -> float:
+        """The relative temperature of the validation loss (``val_temperature``)."""
+        if self.val_temperature is not None:
+            return float(self.val_temperature)
+        return float(np.sqrt(self.temperature_start * self.temperature_end))
+
+
+#: a validation loss must be lower by more than this (relative) to count as better
+LOSS_TOLERANCE = 1e-6
+
+
+def better(f1: float, loss: float, best_f1: float, best_loss: float) -> bool:
+    """Whether a validation check beats the best so far: higher F1, or equal F1 and lower loss.
+
+    F1 is primary (what the tuner is for); the validation loss (soft, at a fixed
+    temperature) breaks exact ties, which on a small validation set are the
+    rule rather than the exception. The loss must drop by more than
+    ``LOSS_TOLERANCE`` relative, so float rounding of an unchanged detector is
+    not progress.
+    """
+    if f1 != best_f1:
+        return f1 > best_f1
+    return loss < best_loss - LOSS_TOLERANCE * max(1.0, abs(best_loss))
 
 
 def tie_legs(det: core.Detector) -> optax.GradientTransformation:
@@ -284,6 +321,33 @@ def hard_metrics(
     return {k: float(v) for k, v in m._asdict().items()}
 
 
+@jax.jit(static_argnames=("det", "kind", "mesh"))
+def _soft_loss(det: core.Detector, params, batch: Batch, temperature, scale, kind, mesh=None):
+    batch = split(batch, mesh)
+    temps = temperature * scale
+    flags = core.batch_flags(det, loss_mod.signals(det, batch, params, temps), params, temps)
+    return loss_mod.flag_loss(kind, flags, batch.label, batch.stance)
+
+
+def validation_loss(
+    det: core.Detector,
+    params,
+    batch: Batch,
+    temperature: float,
+    scale: jax.Array,
+    kind: str = "soft_f1",
+    mesh: sharding.Mesh | None = None,
+) -> float:
+    """The soft loss ``kind`` of ``params`` (already calibrated) on ``batch`` at ``temperature``.
+
+    Unlike ``loss.loss`` it does not recalibrate on ``batch``: the validation
+    rollouts are scored with the thresholds calibrated on the training ones, as
+    the hard validation metrics are.
+    """
+    t = jnp.asarray(temperature, jnp.result_type(float))
+    return float(_soft_loss(det, params, batch, t, scale, kind, multi(mesh)))
+
+
 def signal_scales(det: core.Detector, params, batch: Batch) -> jax.Array:
     """(K,) soft scales of ``det`` on ``batch`` at ``params`` (``loss.scales``), jitted."""
     return jax.jit(loss_mod.scales, static_argnums=0)(det, batch, params)
@@ -323,13 +387,13 @@ class TuneResult(NamedTuple):
     """Outcome of ``tune``.
 
     Attributes:
-      params: the parameters with the best validation F1 (hard detector),
-        calibrated on the training rollouts.
+      params: the parameters of the best validation check (``better``: hard
+        validation F1, then validation loss), calibrated on the training rollouts.
       best_step: the step those parameters come from (0: the start).
       steps_run: steps taken before stopping.
       history: ``step``, ``loss``, ``temperature`` per step; ``eval_step``,
-        ``val_f1``, ``val_precision``, ``val_recall``, ``val_event_recall``,
-        ``train_f1`` per evaluation.
+        ``val_f1``, ``val_loss``, ``val_precision``, ``val_recall``,
+        ``val_event_recall``, ``train_f1`` per evaluation.
       val_metrics: pooled validation metrics at ``params`` (``hard_metrics``).
       scales: (K,) soft scales used by the soft flags.
       seconds: wall-clock time of tuning, including compilation [s].
@@ -342,6 +406,27 @@ class TuneResult(NamedTuple):
     val_metrics: dict
     scales: np.ndarray
     seconds: float
+
+    @property
+    def unchanged(self) -> bool:
+        """No validation check beat the start: the result is the starting point."""
+        return self.best_step == 0
+
+    def outcome(self) -> str:
+        """One line saying what tuning did (printed by ``jaxslip tune``, kept in provenance)."""
+        h = self.history
+        f1, loss = h["val_f1"], h["val_loss"]
+        checks = len(h["eval_step"]) - 1
+        if self.unchanged:
+            lo, hi = (min(f1[1:]), max(f1[1:])) if checks else (f1[0], f1[0])
+            return (f"unchanged: the config equals its starting point (no validation check beat "
+                    f"it: validation F1 {f1[0]:.4f} at the start, {lo:.4f}-{hi:.4f} at {checks} "
+                    f"later checks; stopped after {self.steps_run} steps)")  # fmt: skip
+        i = h["eval_step"].index(self.best_step)
+        how = "F1" if f1[i] > f1[0] else "loss (F1 tied)"
+        return (f"tuned: validation F1 {f1[0]:.4f} -> {f1[i]:.4f}, loss {loss[0]:.4f} -> "
+                f"{loss[i]:.4f} at step {self.best_step} (better by {how}; stopped after "
+                f"{self.steps_run} steps)")  # fmt: skip
 
 
 def _to_jax(batch: Batch) -> Batch:
@@ -363,12 +448,12 @@ def tune(
     Args:
       det: the detector.
       train: training rollouts (soft loss, calibration).
-      val: validation rollouts (early stopping on the hard detector's F1).
+      val: validation rollouts (early stopping: ``better``).
       init: starting parameters (``core.make_params``).
       config: ``TunerConfig``.
       on_step: optional progress callback, called after each step with a dict
         (``step``, ``loss``, ``temperature``, and after evaluations
-        ``val_f1``, ``best_val_f1``).
+        ``val_f1``, ``val_loss``, ``best_val_f1``, ``best_val_loss``).
       devices: device selection (``sharding.rollout_mesh``; default: all
         local devices): minibatches, calibration and validation are split
         over them on the rollout axis.
@@ -395,8 +480,9 @@ def tune(
     update = make_update_step(det, optimizer, config.loss, mesh)
     key = jax.random.key(config.seed)
     history = {k: [] for k in ("step", "loss", "temperature")}
-    history.update({k: [] for k in ("eval_step", "val_f1", "val_precision", "val_recall",
-                                    "val_event_recall", "train_f1")})  # fmt: skip
+    history.update({k: [] for k in ("eval_step", "val_f1", "val_loss", "val_precision",
+                                    "val_recall", "val_event_recall", "train_f1")})  # fmt: skip
+    t_val = config.validation_temperature()
 
     windowed = config.window_s is not None
     if windowed:
@@ -414,16 +500,18 @@ def tune(
             carries[0] = _window_carries(det, params, train, length)
         params = calibrate(det, params, train, mesh)
         m = hard_metrics(det, params, val, mesh)
+        val_loss = validation_loss(det, params, val, t_val, scale, config.loss, mesh)
         history["eval_step"].append(step)
         history["val_f1"].append(_nan0(m["f1"]))
+        history["val_loss"].append(val_loss)
         history["val_precision"].append(m["precision"])
         history["val_recall"].append(m["recall"])
         history["val_event_recall"].append(m["event_recall"])
         history["train_f1"].append(_nan0(hard_metrics(det, params, train, mesh)["f1"]))
-        return _nan0(m["f1"])
+        return _nan0(m["f1"]), val_loss
 
     best = init
-    best_f1 = evaluate(0, init)
+    best_f1, best_loss = evaluate(0, init)
     best_step, since_best, steps_run = 0, 0, 0
     for k in range(config.steps):
         temperature = jnp.asarray(temps[k], jnp.result_type(float))
@@ -447,12 +535,14 @@ def tune(
         info = {"step": steps_run, "loss": float(value), "temperature": float(temps[k])}
         if steps_run % config.eval_every == 0 or steps_run == config.steps:
             params = core.to_constrained(det, u, init)
-            f1 = evaluate(steps_run, params)
-            if f1 > best_f1:
-                best_f1, best, best_step, since_best = f1, params, steps_run, 0
+            f1, val_loss = evaluate(steps_run, params)
+            if better(f1, val_loss, best_f1, best_loss):
+                best_f1, best_loss, best, best_step = f1, val_loss, params, steps_run
+                since_best = 0
             else:
                 since_best += 1
-            info.update(val_f1=f1, best_val_f1=best_f1)
+            info.update(val_f1=f1, val_loss=val_loss, best_val_f1=best_f1,
+                        best_val_loss=best_loss)  # fmt: skip
         if on_step is not None:
             on_step(info)
         if since_best >= config.patience:
