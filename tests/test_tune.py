@@ -419,6 +419,25 @@ def test_cli_tune_says_when_the_config_is_its_starting_point(synth, tmp_path, ca
         np.testing.assert_allclose(getattr(cfg.params, name), getattr(start, name), rtol=1e-6)
 
 
+def test_curves_figure_gives_the_temperature_axis_its_own_room():
+    """The left panel's twin (temperature) axis does not reach into the right panel."""
+    from jaxslip.tune import report
+
+    steps = list(range(1, 61))
+    history = {"step": steps, "loss": [1 / k for k in steps],
+               "temperature": list(tuner.temperature_schedule(tuner.TunerConfig(steps=60))),
+               "eval_step": [0, 20, 40, 60],
+               **{k: [0.5, 0.6, 0.7, 0.8] for k in ("val_f1", "val_precision", "val_recall",
+                                                    "val_event_recall", "train_f1")}}  # fmt: skip
+    fig = report.curves_figure(history, 40)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    left, right, twin = fig.axes  # the twin axis is created after both panels
+    assert twin.get_ylabel() == "temperature T" and right.get_ylabel() == "hard detector"
+    assert twin.get_tightbbox(renderer).x1 < right.get_tightbbox(renderer).x0
+    assert left.get_tightbbox(renderer).x1 <= twin.get_tightbbox(renderer).x1
+
+
 def test_cli_tune_another_detector(synth, tmp_path, capsys):
     d, *_ = synth
     out = tmp_path / "one_leg.json"

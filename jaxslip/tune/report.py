@@ -157,28 +157,41 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def figures(result: tuner.TuneResult, comparison: dict) -> dict[str, bytes]:
-    """PNG figures: ``curves.png`` (loss, temperature, validation metrics), ``pr_curve.png``."""
+def curves_figure(history: dict, best_step: int):
+    """The ``curves.png`` figure: training loss and temperature (left), validation (right).
+
+    Constrained layout gives the left panel's twin temperature axis (its label and
+    log ticks) its own room; with a fixed layout they were drawn over the right
+    panel's "hard detector" axis.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    h = result.history
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8))
-    axes[0].plot(h["step"], h["loss"], label="training loss")
+    h = history
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), layout="constrained")
+    line = axes[0].plot(h["step"], h["loss"], label="training loss")
     ax_t = axes[0].twinx()
-    ax_t.semilogy(h["step"], h["temperature"], "k:", label="temperature")
+    line += ax_t.semilogy(h["step"], h["temperature"], "k:", label="temperature")
     axes[0].set_xlabel("step")
     axes[0].set_ylabel("loss")
     ax_t.set_ylabel("temperature T")
-    axes[0].legend(loc="upper right")
+    axes[0].legend(line, [x.get_label() for x in line], loc="upper right")
     for key in ("val_f1", "val_precision", "val_recall", "val_event_recall", "train_f1"):
         axes[1].plot(h["eval_step"], h[key], marker=".", label=key)
-    axes[1].axvline(result.best_step, color="grey", ls="--", lw=0.8)
+    axes[1].axvline(best_step, color="grey", ls="--", lw=0.8)
     axes[1].set_xlabel("step")
     axes[1].set_ylabel("hard detector")
     axes[1].legend(fontsize=8)
+    return fig
+
+
+def figures(result: tuner.TuneResult, comparison: dict) -> dict[str, bytes]:
+    """PNG figures: ``curves.png`` (loss, temperature, validation metrics), ``pr_curve.png``."""
+    import matplotlib.pyplot as plt
+
+    fig = curves_figure(result.history, result.best_step)
     out = {"curves.png": _png(fig)}
     plt.close(fig)
     pr = comparison.get("pr_curve", {"field": None, "values": [], "precision": [], "recall": []})
