@@ -30,10 +30,14 @@ measurement; ``--throughput B`` times the full rollout of the ``random``
 scenario as ``bench_simulate.py`` does (compile apart, best of 3 chunks of
 ``--chunk`` steps after a warm-up chunk), for the package on ``PYTHONPATH``.
 
+``--robot NAME|SPEC`` (default hyq) picks the robot; every robot-sized quantity is
+the robot's (``robot.defaults``: the ``random`` ranges, the trot speed bins, which
+split the robot's trot speed range in four; the fall height; the timestep).
+
 Usage (GPU): ``python benchmarks/bench_walking.py --per-gait 1024 --ice 512
 --variant k5:moment_scale_per_m=5 --variant-trot 512 --variant-ice 512
 --throughput 8192 --out walking.json``; a small CPU check:
-``python benchmarks/bench_walking.py --per-gait 4 --ice 0 --seconds 5``.
+``python benchmarks/bench_walking.py --robot go1 --per-gait 4 --ice 0 --seconds 5``.
 """
 
 import argparse
@@ -48,8 +52,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-DT = 1e-3
 M_DV = 0.3  # ΔV̄ margin m of the thesis (eq. 4.2.3) for the separability numbers
+ICE_MU = 0.3  # a foot on ground below this friction is on ice
+SPEED_BINS = 4  # trot: the robot's trot speed range split in this many bins
 
 
 class Compact(NamedTuple):
@@ -77,7 +82,7 @@ def roll_pitch(quat: jax.Array) -> tuple[jax.Array, jax.Array]:
     return roll, pitch
 
 
-def _compact_of_record(rec, prev_contact):
+def _compact_of_record(robot, rec, prev_contact):
     """``Compact`` of one rollout's recorded chunk (T, ...) from ``run_chunk``.
 
     The roll and pitch rates are the gyro's (exact with ``sensors.ideal()``,
@@ -89,7 +94,8 @@ def _compact_of_record(rec, prev_contact):
     rec = types.SimpleNamespace(**rec)  # a run_chunk record dict
     roll, pitch = roll_pitch(rec.base_quat_w)
     finite = jnp.all(jnp.isfinite(rec.base_pos_w), -1) & jnp.all(jnp.isfinite(rec.q), -1)
-    ok = jax.vmap(simulate._upright)(rec.base_quat_w, rec.base_pos_w[:, 2]) & finite
+    upright = jax.vmap(lambda q, h: simulate._upright(robot, q, h))
+    ok = upright(rec.base_quat_w, rec.base_pos_w[:, 2]) & finite
     vd, v = rec.foot_vel_des_b, rec.foot_vel_b
     dv = jnp.sqrt((((vd - v) / (jnp.abs(vd) + M_DV)) ** 2).sum(-1))
     dp = jnp.abs(
@@ -107,17 +113,16 @@ def _compact_of_record(rec, prev_contact):
         slip=rec.slip_label,
         touchdown_vel_w=jnp.stack([jnp.linalg.norm(vel[..., :2], axis=-1), vel[..., 2]], -1),
         touchdown=rec.contact_true & ~before,
-        on_ice=rec.foot_mu < 0.3,
+        on_ice=rec.foot_mu < ICE_MU,
         dv_raw=dv,
         dp_raw=dp,
     )
 
 
-@jax.jit
-def _init(mx, params, keys):
+def _init(robot, mx, params, keys):
     from jaxslip.model import simulate
 
-    return jax.vmap(simulate.init, in_axes=(None, 0, 0))(mx, params, keys)
+    return simulate.init_batch(robot, mx, params, keys)
 
 
 # the record fields ``_compact_of_record`` reads
@@ -128,20 +133,21 @@ COMPACT_FIELDS = (
 )  # fmt: skip
 
 
-def _compact_chunk(mx, params, state, n_steps):
+def _compact_chunk(robot, mx, params, state, n_steps):
     """``n_steps`` of one rollout (``simulate.run_chunk``) reduced to ``Compact``."""
     from jaxslip.model import simulate
 
     prev = state.contact
-    state, rec, _ = simulate.run_chunk(mx, params, state, n_steps, fields=COMPACT_FIELDS)
-    return state, _compact_of_record(rec, prev)
+    state, rec, _ = simulate.run_chunk(robot, mx, params, state, n_steps, fields=COMPACT_FIELDS)
+    return state, _compact_of_record(robot, rec, prev)
 
 
-def compile_walk(mx, params, keys, chunk):
+def compile_walk(robot, mx, params, keys, chunk):
     """Compiled ``chunk``-step rollout + ``Compact`` over the batch; returns (fn, state, s)."""
-    state = _init(mx, params, keys)
+    state = _init(robot, mx, params, keys)
     fn = jax.jit(
-        jax.vmap(lambda p, s: _compact_chunk(mx, p, s, chunk), in_axes=(0, 0)), donate_argnums=1
+        jax.vmap(lambda p, s: _compact_chunk(robot, mx, p, s, chunk), in_axes=(0, 0)),
+        donate_argnums=1,
     )
     t0 = time.perf_counter()
     compiled = fn.lower(params, state).compile()
@@ -149,11 +155,12 @@ def compile_walk(mx, params, keys, chunk):
 
 
 def walking_params(
-    seed: int, n_per_gait: int, n_ice: int, seconds: float, variants=(), batch: int = 0
+    robot, seed: int, n_per_gait: int, n_ice: int, seconds: float, variants=(), batch: int = 0
 ):
     """Rollout params: trot and crawl on uniform ground, then ``random`` with ice.
 
     Args:
+      robot: the robot (its ``random`` ranges: ``RandomRanges.for_robot``).
       seed: scenario seed (rollout i of a group is rollout i of that seed).
       n_per_gait: uniform-ground rollouts per gait.
       n_ice: ``random`` rollouts with their ice.
@@ -182,8 +189,8 @@ def walking_params(
 
     def uniform(p_trot, n):
         idx = np.arange(n)
-        ranges = scenarios.RandomRanges(p_trot=p_trot)
-        p = scenarios.rollout_params("random", seed, idx, seconds=seconds, ranges=ranges)
+        ranges = scenarios.RandomRanges.for_robot(robot, p_trot=p_trot)
+        p = scenarios.rollout_params(robot, "random", seed, idx, seconds=seconds, ranges=ranges)
         terrain = p.terrain._replace(patch_active=jnp.zeros_like(p.terrain.patch_active))
         # noise-free sensors (the dynamics do not depend on them): the gyro
         # then reads the true angular velocity
@@ -192,7 +199,7 @@ def walking_params(
 
     def ice(n, first=0):
         idx = np.arange(first, first + n)
-        return scenarios.rollout_params("random", seed, idx, seconds=seconds), idx
+        return scenarios.rollout_params(robot, "random", seed, idx, seconds=seconds), idx
 
     if n_per_gait:
         add("trot", *uniform(1.0, n_per_gait))
@@ -219,7 +226,9 @@ def _keep(out, done: int, skip: int, chunk: int, parts: list, ok):
     return ok_c if ok is None else ok & ok_c
 
 
-def run_walk(mx, params, keys, seconds: float, chunk: int, skip_s: float, sub_batch: int = 0):
+def run_walk(
+    robot, mx, params, keys, seconds: float, chunk: int, skip_s: float, sub_batch: int = 0
+):
     """Simulates the batch; returns host arrays of ``Compact`` after ``skip_s`` and ``ok``.
 
     ``sub_batch`` > 0 runs the rollouts in slices of that many (the last one
@@ -230,17 +239,17 @@ def run_walk(mx, params, keys, seconds: float, chunk: int, skip_s: float, sub_ba
     """
     n = int(keys.shape[0])
     size = n if sub_batch <= 0 else min(sub_batch, n)
-    n_steps = int(round(seconds / DT))
-    skip = int(round(skip_s / DT))
+    n_steps = int(round(seconds / robot.timestep_s))
+    skip = int(round(skip_s / robot.timestep_s))
     compiled = None
     recs, oks, compile_s, sim_s = [], [], 0.0, 0.0
     for first in range(0, n, size):
         idx = np.minimum(np.arange(first, first + size), n - 1)
         p, k = jax.tree.map(lambda x, idx=idx: x[idx], (params, keys))
         if compiled is None:
-            compiled, state, compile_s = compile_walk(mx, p, k, chunk)
+            compiled, state, compile_s = compile_walk(robot, mx, p, k, chunk)
         else:
-            state = _init(mx, p, k)
+            state = _init(robot, mx, p, k)
         parts, ok = [], None
         t0 = time.perf_counter()
         done = 0
@@ -257,7 +266,7 @@ def run_walk(mx, params, keys, seconds: float, chunk: int, skip_s: float, sub_ba
     return rec, np.concatenate(oks), timing
 
 
-def run_full(mx, params, keys, seconds: float, chunk: int, skip_s: float):
+def run_full(robot, mx, params, keys, seconds: float, chunk: int, skip_s: float):
     """The full rollout (``simulate.run_chunk_batch``, ``COMPACT_FIELDS``) over the batch.
 
     Times every chunk (the throughput of exactly this batch, compile apart)
@@ -266,15 +275,15 @@ def run_full(mx, params, keys, seconds: float, chunk: int, skip_s: float):
     from jaxslip.model import simulate
 
     batch = int(keys.shape[0])
-    state = simulate.init_batch(mx, params, keys)
+    state = simulate.init_batch(robot, mx, params, keys)
     t0 = time.perf_counter()
     compiled = simulate.run_chunk_batch.lower(
-        mx, params, state, chunk, fields=COMPACT_FIELDS
+        robot, mx, params, state, chunk, fields=COMPACT_FIELDS
     ).compile()
     compile_s = time.perf_counter() - t0
-    reduce = jax.jit(jax.vmap(_compact_of_record))
-    n_steps = int(round(seconds / DT))
-    skip = int(round(skip_s / DT))
+    reduce = jax.jit(jax.vmap(lambda r, p: _compact_of_record(robot, r, p)))
+    n_steps = int(round(seconds / robot.timestep_s))
+    skip = int(round(skip_s / robot.timestep_s))
     parts, ok, times = [], None, []
     prev = jnp.ones((batch, 4), bool)  # every foot stands at the start
     done = 0
@@ -315,13 +324,28 @@ def _pct(x, q):
     return float(np.percentile(x, q)) if x.size else None
 
 
+def speed_bins(robot) -> list[tuple[float, float]]:
+    """The trot's commanded-speed bins: the robot's trot speed range in ``SPEED_BINS`` parts."""
+    lo, hi = robot.defaults.trot_speed_mps
+    edges = np.linspace(lo, hi, SPEED_BINS + 1)
+    return [(float(a), float(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
 def group_metrics(
-    rec: Compact, ok: np.ndarray, speed_cmd: np.ndarray, ice: bool, separability: bool = True
+    rec: Compact,
+    ok: np.ndarray,
+    speed_cmd: np.ndarray,
+    ice: bool,
+    separability: bool = True,
+    bins=(),
+    dt: float = 1e-3,
 ) -> dict:
     """Statistics of one group (rollouts on the leading axis) over its valid rollouts.
 
     ``separability``: for ice groups also the AUCs and the best AND-rule F1
     (sorts of every stance sample: ~40 s per 512 rollouts on a 2-core CPU).
+    ``bins``: (low, high) commanded forward speeds [m/s] to split the attitude by
+    (``speed_bins``; uniform-ground trot groups). ``dt``: the sample period [s].
     """
     res = {"rollouts": int(len(ok)), "valid": int(ok.sum()), "success_rate": float(ok.mean())}
     r = jax.tree.map(lambda x: x[ok], rec)
@@ -354,8 +378,8 @@ def group_metrics(
         if not separability:
             return res
         sg = _stance_gains()
-        dv = sg.lowpass(r.dv_raw, 20.0)
-        dp = sg.lowpass(r.dp_raw, 20.0)
+        dv = sg.lowpass(r.dv_raw, 20.0, dt)
+        dp = sg.lowpass(r.dp_raw, 20.0, dt)
         mask = r.contact.reshape(-1)
         pos = r.slip.reshape(-1)[mask]
         res["auc_dv_m0.3"] = sg.auc(dv.reshape(-1)[mask], pos)
@@ -366,15 +390,16 @@ def group_metrics(
         res["false_slip_frac_of_contact_per_leg"] = (
             r.slip.sum((0, 1)) / np.maximum(contact, 1)
         ).tolist()
-        # trot: attitude by commanded forward speed
-        bins = [(0.1, 0.2), (0.2, 0.3), (0.3, 0.4), (0.4, 0.5)]
+        res["false_slip_frac_of_contact"] = float(r.slip.sum() / max(contact.sum(), 1))
+        # trot: attitude by commanded forward speed (the robot's trot range in bins)
         sp = speed_cmd[ok]
         by = {}
-        for lo, hi in bins:
-            sel = (sp >= lo) & (sp < hi)
+        for k, (lo, hi) in enumerate(bins):
+            last = k == len(bins) - 1  # the top of the range falls in the last bin
+            sel = (sp >= lo) & ((sp < hi) | (last & (sp <= hi)))
             if sel.sum() == 0:
                 continue
-            by[f"{lo:.1f}-{hi:.1f}"] = {
+            by[f"{lo:.3g}-{hi:.3g}"] = {
                 "rollouts": int(sel.sum()),
                 "roll_abs_p99_deg": _pct(deg(np.abs(r.roll[sel])), 99),
                 "pitch_abs_p99_deg": _pct(deg(np.abs(r.pitch[sel])), 99),
@@ -385,16 +410,16 @@ def group_metrics(
     return res
 
 
-def throughput(mx, batch: int, chunk: int, repeats: int = 3, seed: int = 0) -> dict:
+def throughput(robot, mx, batch: int, chunk: int, repeats: int = 3, seed: int = 0) -> dict:
     """Full-rollout steps/s of the ``random`` scenario (bench_simulate's protocol)."""
     from jaxslip.model import scenarios, simulate
 
     idx = np.arange(batch)
-    params = scenarios.rollout_params("random", seed, idx, seconds=10.0)
+    params = scenarios.rollout_params(robot, "random", seed, idx, seconds=10.0)
     keys = scenarios.sim_keys(seed, idx)
-    state = simulate.init_batch(mx, params, keys)
+    state = simulate.init_batch(robot, mx, params, keys)
     t0 = time.perf_counter()
-    compiled = simulate.run_chunk_batch.lower(mx, params, state, chunk).compile()
+    compiled = simulate.run_chunk_batch.lower(robot, mx, params, state, chunk).compile()
     compile_s = time.perf_counter() - t0
     state, _, _ = jax.block_until_ready(compiled(mx, params, state))  # warm-up chunk
     times = []
@@ -420,6 +445,9 @@ def _variant(text: str):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--robot", default="hyq", help="a shipped robot (hyq, go1) or a robot spec file"
+    )
     parser.add_argument("--per-gait", type=int, default=4, help="uniform-ground rollouts per gait")
     parser.add_argument("--ice", type=int, default=0, help="`random` rollouts with ice")
     parser.add_argument("--seconds", type=float, default=10.0)
@@ -452,11 +480,13 @@ def main() -> None:
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
 
-    from jaxslip import data
+    from jaxslip import data, robots
     from jaxslip.model import simulate
 
-    mx = simulate.make_model()
+    robot = robots.load(args.robot)
+    mx = simulate.make_model(robot)
     result = {
+        "robot": {"name": robot.name, "digest": robot.digest},
         "date": time.strftime("%Y-%m-%d %H:%M %Z"),
         "versions": data.versions(),
         "device": data.device_info(),
@@ -470,7 +500,7 @@ def main() -> None:
 
     def run_throughput():
         for b in args.throughput:
-            r = throughput(mx, b, args.chunk)
+            r = throughput(robot, mx, b, args.chunk)
             result["throughput"].append(r)
             print(json.dumps(r), flush=True)
             save()
@@ -480,13 +510,15 @@ def main() -> None:
     variants = [(*_variant(v), args.variant_trot, args.variant_ice) for v in args.variant]
     if args.per_gait or args.ice or variants:
         params, keys, groups = walking_params(
-            args.seed, args.per_gait, args.ice, args.seconds, variants, args.full
+            robot, args.seed, args.per_gait, args.ice, args.seconds, variants, args.full
         )
         if args.full:
-            rec, ok, timing = run_full(mx, params, keys, args.seconds, args.chunk, args.skip_s)
+            rec, ok, timing = run_full(
+                robot, mx, params, keys, args.seconds, args.chunk, args.skip_s
+            )
         else:
             rec, ok, timing = run_walk(
-                mx, params, keys, args.seconds, args.chunk, args.skip_s, args.sub_batch
+                robot, mx, params, keys, args.seconds, args.chunk, args.skip_s, args.sub_batch
             )
         result["walk_timing"] = timing
         print(json.dumps(timing), flush=True)
@@ -508,6 +540,8 @@ def main() -> None:
                 speed[sel],
                 name.startswith("random_ice"),
                 separability=not args.no_separability,
+                bins=speed_bins(robot) if name.startswith("trot") else (),
+                dt=robot.timestep_s,
             )
             save()
     if not args.throughput_first:
@@ -531,6 +565,8 @@ def print_table(result: dict) -> None:
         ("touchdown_speed_down_p99_mps", "{:.3f}"),
     ]
     names = [n for n, v in result.items() if isinstance(v, dict) and "success_rate" in v]
+    if "robot" in result:
+        print(f"robot {result['robot']['name']} ({result['robot']['digest']})")
     if names:
         print(f"{'metric':30s}" + "".join(f"{n[:15]:>16s}" for n in names))
         for key, fmt in rows:
@@ -540,7 +576,11 @@ def print_table(result: dict) -> None:
         for n in names:
             if "false_slip_frac_of_contact_per_leg" in result[n]:
                 leg = result[n]["false_slip_frac_of_contact_per_leg"]
-                print(f"{n} false slip % per leg: " + " ".join(f"{100 * x:.3f}" for x in leg))
+                print(
+                    f"{n} false slip % per leg: "
+                    + " ".join(f"{100 * x:.3f}" for x in leg)
+                    + f" (all legs {100 * result[n]['false_slip_frac_of_contact']:.3f})"
+                )
             if "slip_frac_of_ice_contact" in result[n]:
                 ri = result[n]
                 on, off = ri["slip_frac_of_ice_contact"], ri["slip_frac_off_ice_contact"]
