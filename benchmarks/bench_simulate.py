@@ -36,15 +36,21 @@ release the GIL), and only then timed, one at a time. Writes JSON to
         --bare-sensors-on default --c-threads 16 --study 4096 --study-solvers default 4:4 \
         --profile --out bench.json
 
+``--robot NAME|SPEC`` (default hyq): the robot of every rollout and model.
+
 ``--ref-dir REF``: a folder holding an older revision's ``jaxslip`` as package
 ``jaxslip_ref`` (``hlo_cost.unpack_ref``), timed beside the working tree and lowered
 at the working tree's matmul precision, so the two differ in code only. Bare steps
-use that precision too.
+use that precision too. Each package is called with its own signatures
+(``robot_args``): one with ``jaxslip_ref.robots`` (issue 19) gets its own ``Robot``
+first; an older one (HyQ only) is called without, and then only ``--robot hyq``
+can be compared.
 """
 
 import argparse
 import collections
 import concurrent.futures
+import functools
 import glob
 import gzip
 import json
@@ -65,6 +71,29 @@ import jax.numpy as jnp
 import numpy as np
 
 DEFAULT_SOLVER = None  # the shipped model's setting
+ROBOT = "hyq"  # the robot (a shipped name or a spec path): main sets it from --robot
+
+
+@functools.cache
+def robot_for(pkg="jaxslip"):
+    """The ``Robot`` of ``ROBOT`` from package ``pkg``; None for a package before issue 19.
+
+    A package without ``pkg.robots.robot`` is HyQ only and its functions take no robot.
+    """
+    import importlib
+    import importlib.util
+
+    if importlib.util.find_spec(f"{pkg}.robots.robot") is None:
+        if ROBOT != "hyq":
+            raise SystemExit(f"{pkg} predates the robot API (HyQ only): cannot run --robot {ROBOT}")
+        return None
+    return importlib.import_module(f"{pkg}.robots").load(ROBOT)
+
+
+def robot_args(pkg="jaxslip"):
+    """The leading robot argument of ``pkg``'s model functions: (robot,) or () (older)."""
+    robot = robot_for(pkg)
+    return () if robot is None else (robot,)
 
 
 def _sync(tree):
@@ -88,18 +117,14 @@ def parse_solver(s):
 
 
 def solver_name(solver):
-    from jaxslip.model import hyq
-
     if solver is None:
-        m = hyq.hyq_model()
+        m = robot_for().mj_model()
         return f"{m.opt.iterations}:{m.opt.ls_iterations}"
     return f"{solver[0]}:{solver[1]}"
 
 
 def c_model(solver):
-    from jaxslip.model import hyq
-
-    m = hyq.hyq_model()
+    m = robot_for().mj_model()
     if solver is not None:
         m.opt.iterations, m.opt.ls_iterations = solver
     return m
@@ -108,7 +133,7 @@ def c_model(solver):
 def mjx_model(solver):
     from jaxslip.model import simulate
 
-    return simulate.make_model(c_model(solver))
+    return simulate.make_model(robot_for(), c_model(solver))
 
 
 def rollout_args(mx, batch, seed=0, seconds=10.0, pkg="jaxslip"):
@@ -116,10 +141,11 @@ def rollout_args(mx, batch, seed=0, seconds=10.0, pkg="jaxslip"):
 
     scenarios = importlib.import_module(f"{pkg}.model.scenarios")
     simulate = importlib.import_module(f"{pkg}.model.simulate")
+    r = robot_args(pkg)
     idx = np.arange(batch)
-    params = scenarios.rollout_params("random", seed, idx, seconds=seconds)
+    params = scenarios.rollout_params(*r, "random", seed, idx, seconds=seconds)
     keys = scenarios.sim_keys(seed, idx)
-    state = jax.device_put(simulate.init_batch(mx, params, keys), jax.devices()[0])
+    state = jax.device_put(simulate.init_batch(*r, mx, params, keys), jax.devices()[0])
     return params, state
 
 
@@ -143,7 +169,7 @@ def lower_full(mx, params, state, chunk, fields=None, pkg="jaxslip", precision="
     lib_simulate.MATMUL_PRECISION = prec
     try:
         with jax.default_matmul_precision(prec):
-            return simulate.run_chunk_batch.lower(mx, params, state, chunk, **kw)
+            return simulate.run_chunk_batch.lower(*robot_args(pkg), mx, params, state, chunk, **kw)
     finally:
         lib_simulate.MATMUL_PRECISION = saved
 
@@ -172,9 +198,9 @@ def bare_fn(chunk, precision="library"):
 def bare_data(batch):
     from jaxslip.model import simulate
 
-    data = simulate._standing_data()
+    data = simulate._standing_data(robot_for())
     data = jax.tree.map(lambda x: jnp.broadcast_to(x, (batch,) + x.shape), data)
-    return data.replace(ctrl=jnp.zeros((batch, 12), jnp.float32))
+    return data.replace(ctrl=jnp.zeros(data.ctrl.shape, jnp.float32))
 
 
 def time_chunks(compiled, args, chunks, warmup, carry_state):
@@ -232,13 +258,16 @@ def c_rollout(host_rec, solver, n_threads, n_rollouts):
     import mujoco
     from mujoco import rollout
 
+    robot = robot_for()
     model = c_model(solver)
     n = min(n_rollouts, host_rec["tau"].shape[0])
-    tau = np.asarray(host_rec["tau"][:n], np.float64)  # (n, T, 12)
-    qpos0 = np.concatenate(
-        [host_rec["base_pos_w"][:n, 0], host_rec["base_quat_w"][:n, 0], host_rec["q"][:n, 0]],
-        axis=-1,
-    )
+    # the joint torques (n, T, 12) in jaxslip's order as MuJoCo's ctrl (n, T, nu)
+    tau = np.zeros((n, host_rec["tau"].shape[1], model.nu))
+    tau[..., list(robot.actuator_index)] = host_rec["tau"][:n]
+    qpos0 = np.tile(model.qpos0, (n, 1))
+    qpos0[:, :3] = host_rec["base_pos_w"][:n, 0]
+    qpos0[:, 3:7] = host_rec["base_quat_w"][:n, 0]
+    qpos0[:, list(robot.qpos_index)] = host_rec["q"][:n, 0]
     d = mujoco.MjData(model)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     init = np.zeros((n, mujoco.mj_stateSize(model, spec)))
@@ -278,12 +307,12 @@ def _chunk_stats(rec, ok):
     )
 
 
-@jax.jit
-def _event_counts(slip):
-    """(N, T, 4) labels -> (N, 4) SPEC §8 event counts and event samples."""
+@functools.partial(jax.jit, static_argnames="dt")
+def _event_counts(slip, dt):
+    """(N, T, 4) labels, sample period dt [s] -> (N, 4) SPEC §8 event counts and samples."""
     from jaxslip.detect import metrics
 
-    ev = jax.vmap(jax.vmap(lambda s: metrics.slip_events(s, 0.001), in_axes=1, out_axes=1))(slip)
+    ev = jax.vmap(jax.vmap(lambda s: metrics.slip_events(s, dt), in_axes=1, out_axes=1))(slip)
     starts = ev & ~jnp.concatenate([jnp.zeros_like(ev[:, :1]), ev[:, :-1]], axis=1)
     return starts.sum(1, dtype=jnp.int32), ev.sum(1, dtype=jnp.int32)
 
@@ -303,7 +332,8 @@ def study(compiled, mx, params, state, n_chunks):
         slip += np.asarray(s)
         contact += np.asarray(c)
         labels.append(lab)
-    events, event_samples = _event_counts(jnp.concatenate(labels, axis=1))
+    dt = float(mx.opt.timestep)
+    events, event_samples = _event_counts(jnp.concatenate(labels, axis=1), dt)
     return {
         "wall_s": time.perf_counter() - t0,
         "valid": ok,
@@ -448,6 +478,7 @@ def hlo_counts(text):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     parser.add_argument("--batches", type=int, nargs="*", default=[16], help="full rollout curve")
     parser.add_argument("--chunk", type=int, default=250)
     parser.add_argument("--big-chunk", type=int, default=100, help="chunk for batches > 16384")
@@ -484,6 +515,8 @@ def main():
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
     t_start = time.perf_counter()
+    global ROBOT
+    ROBOT = args.robot
 
     from jaxslip import data, generate
     from jaxslip.model import gait as gait_mod
@@ -497,7 +530,10 @@ def main():
     prof_solvers = (
         [None] if args.profile_solvers is None else [parse_solver(s) for s in args.profile_solvers]
     )
+    robot = robot_for()
+    steps_per_s = int(round(1.0 / robot.timestep_s))  # simulated steps per simulated second
     result = {
+        "robot": robot.ref,
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "argv": vars(args),
         "versions": data.versions(),
@@ -548,7 +584,7 @@ def main():
 
         sys.path.insert(0, args.ref_dir)
         ref_sim = importlib.import_module("jaxslip_ref.model.simulate")
-        ref_mx = ref_sim.make_model()
+        ref_mx = ref_sim.make_model(*robot_args("jaxslip_ref"))
         for b in args.ref_batches:
             add_full(f"ref full {b}", None, b, args.chunk, None, "jaxslip_ref", ref_mx)
         if sb in args.ref_batches and args.ref_all:
@@ -567,7 +603,7 @@ def main():
     if args.tf32:  # JAX's default matmul precision: what the library's setting costs
         add_full(f"full tf32 {sb}", None, sb, args.chunk, curve_fields, precision=None)
         add_bare(f"bare tf32 {sb}", None, sb, precision=None)
-    study_chunk = min(1000, int(round(args.study_seconds * 1000)))
+    study_chunk = min(steps_per_s, int(round(args.study_seconds * steps_per_s)))
     if args.study:
         for sv in study_solvers:
             add_full(f"study {solver_name(sv)}", sv, args.study, study_chunk, STUDY_FIELDS,
@@ -650,7 +686,7 @@ def main():
         result["throughput"].append(r)
         save()
     if args.study:
-        n_chunks = int(round(args.study_seconds * 1000 / study_chunk))
+        n_chunks = int(round(args.study_seconds * steps_per_s / study_chunk))
         sp = jobs[f"study {solver_name(study_solvers[0])}"]["args"][1]
         is_trot = np.asarray(sp.gait.gait) == gait_mod.TROT
         per_rollout = {"is_trot": is_trot}
@@ -717,7 +753,7 @@ def main():
 def simulate_ids():
     from jaxslip.model import simulate
 
-    simulate._ids()
+    simulate._ids(robot_for())
 
 
 def simulate_fields_all():

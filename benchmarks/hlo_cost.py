@@ -20,14 +20,20 @@ package as it was at git revision REV:
 
 The old version is ``git archive REV jaxslip`` unpacked into a temporary
 folder as package ``jaxslip_ref`` (imports rewritten), so both live side by
-side. Usage (on one core: ``taskset -c 0`` or ``--cpus 0``)::
+side. ``--robot NAME|SPEC`` (default hyq) is the robot of the rollouts. Each
+package is called with its own signatures: one with ``jaxslip.robots`` (issue
+19) takes its own ``Robot`` first, loaded by that package; an older one (HyQ
+only, no robot argument) is called as it was, and then only ``--robot hyq``
+can be compared. Usage (on one core: ``taskset -c 0`` or ``--cpus 0``)::
 
     taskset -c 0 python benchmarks/hlo_cost.py --ref REV --time --time-control --check \\
         --out benchmarks/results/hlo_cost_cpu.json
 """
 
 import argparse
+import functools
 import importlib
+import importlib.util
 import json
 import os
 import pathlib
@@ -60,10 +66,33 @@ def unpack_ref(rev: str, into: pathlib.Path) -> str:
     return "jaxslip_ref"
 
 
-def modules(pkg: str) -> dict:
-    """The simulation modules of package ``pkg`` (``jaxslip`` or ``jaxslip_ref``)."""
+def modules(pkg: str, robot: str = "hyq") -> dict:
+    """The simulation modules of package ``pkg`` (``jaxslip`` or ``jaxslip_ref``).
+
+    ``"robot"``: the package's own ``Robot`` of ``robot`` when the package has
+    the robot API (``pkg.robots.robot``, issue 19; an older tree
+    may hold a ``robots/`` folder of model files only), else None (an older package: HyQ
+    only, its functions take no robot).
+    """
     names = ("controller", "gait", "scenarios", "simulate")
-    return {n: importlib.import_module(f"{pkg}.model.{n}") for n in names}
+    mods = {n: importlib.import_module(f"{pkg}.model.{n}") for n in names}
+    if importlib.util.find_spec(f"{pkg}.robots.robot") is not None:
+        mods["robot"] = importlib.import_module(f"{pkg}.robots").load(robot)
+    elif robot != "hyq":
+        raise SystemExit(f"{pkg} predates the robot API (HyQ only): cannot run --robot {robot}")
+    else:
+        mods["robot"] = None
+    return mods
+
+
+def robot_args(mods: dict) -> tuple:
+    """The leading robot argument of the package's model functions: (robot,) or () (older)."""
+    return () if mods["robot"] is None else (mods["robot"],)
+
+
+def bind(fn, mods: dict):
+    """``fn`` with the package's robot bound first (unchanged for an older package)."""
+    return functools.partial(fn, *robot_args(mods))
 
 
 def hlo_counts(text: str) -> dict:
@@ -93,10 +122,12 @@ def inputs(mods: dict, batch: int):
     import numpy as np
 
     sim, scen = mods["simulate"], mods["scenarios"]
-    mx = sim.make_model()
+    r = robot_args(mods)
+    mx = sim.make_model(*r)
     idx = np.arange(batch)
-    params = scen.rollout_params("random", 0, idx, seconds=10.0)
-    state = jax.device_put(sim.init_batch(mx, params, scen.sim_keys(0, idx)), jax.devices()[0])
+    params = scen.rollout_params(*r, "random", 0, idx, seconds=10.0)
+    state = sim.init_batch(*r, mx, params, scen.sim_keys(0, idx))
+    state = jax.device_put(state, jax.devices()[0])
     one = jax.tree.map(lambda x: x[0], (params, state))
     return mx, params, state, one
 
@@ -111,12 +142,12 @@ def static_costs(mods: dict, bare: bool = False) -> dict:
     sim, ctrl, gait = mods["simulate"], mods["controller"], mods["gait"]
     mx, _, _, (p1, s1) = inputs(mods, 1)
     t0 = time.perf_counter()
-    step_text = jax.jit(sim.step).lower(mx, p1, s1).compile().as_text()
+    step_text = jax.jit(bind(sim.step, mods)).lower(mx, p1, s1).compile().as_text()
     step_compile = time.perf_counter() - t0
-    robot = sim._robot_state(s1.data, s1.contact)
-    ref = gait.gait_reference(p1.gait, jax.numpy.float32(1.0))
-    args = (p1.ctrl, s1.ctrl, robot, ref, p1.gait.base_height_m)
-    ctrl_text = jax.jit(ctrl.control).lower(*args).compile().as_text()
+    truth = bind(sim._robot_state, mods)(s1.data, s1.contact)
+    ref = bind(gait.gait_reference, mods)(p1.gait, jax.numpy.float32(1.0))
+    args = (p1.ctrl, s1.ctrl, truth, ref, p1.gait.base_height_m)
+    ctrl_text = jax.jit(bind(ctrl.control, mods)).lower(*args).compile().as_text()
     out = {
         "step": {**hlo_counts(step_text), "compile_s": step_compile},
         "control": hlo_counts(ctrl_text),
@@ -133,7 +164,8 @@ def compiled_chunk(mods: dict, batch: int, chunk: int):
     """Compiled ``run_chunk_batch`` and its inputs; compile time."""
     mx, params, state, _ = inputs(mods, batch)
     t0 = time.perf_counter()
-    fn = mods["simulate"].run_chunk_batch.lower(mx, params, state, chunk).compile()
+    fn = mods["simulate"].run_chunk_batch.lower(*robot_args(mods), mx, params, state, chunk)
+    fn = fn.compile()
     return fn, (mx, params, state), time.perf_counter() - t0
 
 
@@ -178,11 +210,11 @@ def control_timings(versions: dict, batch: int, n_steps: int, repeats: int) -> d
     runs = {}
     for name, mods in versions.items():
         mx, params, state, _ = inputs(mods, batch)
-        robot = jax.vmap(mods["simulate"]._robot_state)(state.data, state.contact)
-        t = 1.0 + jnp.arange(n_steps, dtype=jnp.float32) * 1e-3
-        plan = jax.vmap(mods["gait"].gait_reference, (0, None))
+        robot = jax.vmap(bind(mods["simulate"]._robot_state, mods))(state.data, state.contact)
+        t = 1.0 + jnp.arange(n_steps, dtype=jnp.float32) * float(mx.opt.timestep)
+        plan = jax.vmap(bind(mods["gait"].gait_reference, mods), (0, None))
         refs = jax.vmap(plan, (None, 0))(params.gait, t)
-        ctrl = mods["controller"].control
+        ctrl = bind(mods["controller"].control, mods)
 
         @jax.jit
         def run(c, refs, params=params, robot=robot, ctrl=ctrl):
@@ -218,18 +250,18 @@ def equivalence(new: dict, old: dict, batch: int, n_steps: int) -> dict:
     mx, params, state, _ = inputs(new, batch)
 
     def one(params, s):
-        s_next, rec = sim_new.step(mx, params, s)
+        s_next, rec = bind(sim_new.step, new)(mx, params, s)
         if hasattr(sim_new, "record"):  # since issue 13: step keeps raw values only
-            rec = sim_new.record(params.noise, rec)[0]
-        _, rec_old = sim_old.step(mx, params, sim_old.SimState(*s))
+            rec = bind(sim_new.record, new)(params.noise, rec)[0]
+        _, rec_old = bind(sim_old.step, old)(mx, params, sim_old.SimState(*s))
         if hasattr(sim_old, "record"):
-            rec_old = sim_old.record(params.noise, rec_old)[0]
+            rec_old = bind(sim_old.record, old)(params.noise, rec_old)[0]
         t = s.step.astype(jnp.float32) * mx.opt.timestep
-        robot = sim_new._robot_state(s.data, s.contact)
-        ref = new["gait"].gait_reference(params.gait, t)
+        robot = bind(sim_new._robot_state, new)(s.data, s.contact)
+        ref = bind(new["gait"].gait_reference, new)(params.gait, t)
         h = params.gait.base_height_m
-        c_new = new["controller"].control(params.ctrl, s.ctrl, robot, ref, h)
-        c_old = old["controller"].control(params.ctrl, s.ctrl, robot, ref, h)
+        c_new = bind(new["controller"].control, new)(params.ctrl, s.ctrl, robot, ref, h)
+        c_old = bind(old["controller"].control, old)(params.ctrl, s.ctrl, robot, ref, h)
         outs = {f"record.{k}": (getattr(rec, k), getattr(rec_old, k)) for k in rec._fields}
         for k, (a, b) in zip(("state", "command"), zip(c_new, c_old, strict=True), strict=True):
             for f in a._fields:
@@ -257,6 +289,7 @@ def main() -> None:
     """Command line: see the module docstring."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--ref", help="git revision to compare with (e.g. HEAD)")
+    ap.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     ap.add_argument("--time", action="store_true", help="time a run_chunk_batch chunk")
     ap.add_argument("--time-control", action="store_true", help="time the controller alone")
     ap.add_argument("--check", action="store_true", help="compare outputs with --ref")
@@ -276,10 +309,12 @@ def main() -> None:
     import jax
 
     tmp = tempfile.TemporaryDirectory()
-    versions = {"new": modules("jaxslip")}
+    versions = {"new": modules("jaxslip", args.robot)}
     if args.ref:
-        versions[f"ref {args.ref}"] = modules(unpack_ref(args.ref, pathlib.Path(tmp.name)))
+        ref_pkg = unpack_ref(args.ref, pathlib.Path(tmp.name))
+        versions[f"ref {args.ref}"] = modules(ref_pkg, args.robot)
     result = {
+        "robot": args.robot,
         "jax": jax.__version__,
         "backend": jax.default_backend(),
         "cpus": sorted(os.sched_getaffinity(0)),
