@@ -9,9 +9,11 @@ compiles), the median plain step and the median validation step after the first,
 and the tuned values, so the factors can be checked to tune the same thing.
 
     python benchmarks/bench_tune.py --rollouts 1024 --unroll 1 8 32 --out bench_tune.json \
-        [-- --window-s 1 --batch-rollouts 128 --steps 40]
+        [--robot go1] [-- --window-s 1 --batch-rollouts 128 --steps 40]
 
 Arguments after ``--`` are ``jaxslip tune`` settings (``--steps``, ``--window-s``, ...).
+``--robot NAME|SPEC`` (default hyq): the robot simulated (the tune path reads it from
+the simulated dataset's manifest, as ``jaxslip tune`` does).
 """
 
 import argparse
@@ -67,6 +69,7 @@ def timed_tune(source, config: tuner.TunerConfig) -> dict:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     ap.add_argument("--rollouts", type=int, default=1024)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--seed", type=int, default=0)
@@ -81,7 +84,7 @@ def main():
               "tuner": config.__dict__ | {}, "runs": []}  # fmt: skip
     t0 = time.perf_counter()
     source = generate.simulate_scenario("random", args.rollouts, args.seconds, args.seed,
-                                        batch=args.rollouts)  # fmt: skip
+                                        batch=args.rollouts, robot=args.robot)  # fmt: skip
     result["simulate_s"] = time.perf_counter() - t0
     print(f"simulated {args.rollouts} x {args.seconds} s in {result['simulate_s']:.1f} s",
           flush=True)  # fmt: skip

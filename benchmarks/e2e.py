@@ -6,9 +6,10 @@ the cache), the later ones are warm (they load the compiled programs).
 Each run's wall time covers the whole process (imports, device start,
 simulation, tuning, the exported config); ``stage_s`` is the split that
 ``jaxslip tune`` prints (simulate, load, tune, calibrate and validate).
-Writes JSON to ``--out`` and each run's output to ``--logs``. Usage (GPU)::
+Writes JSON to ``--out`` and each run's output to ``--logs``. ``--robot NAME|SPEC``
+(default hyq) is passed on (``jaxslip tune --simulate random --robot``). Usage (GPU)::
 
-    python benchmarks/e2e.py --rollouts 4096 --seconds 10 --out e2e.json
+    python benchmarks/e2e.py --rollouts 4096 --seconds 10 [--robot go1] --out e2e.json
 """
 
 import argparse
@@ -24,6 +25,7 @@ import time
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     ap.add_argument("--rollouts", type=int, default=4096)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--batch", type=int, default=4096)
@@ -39,11 +41,12 @@ def main():
     shutil.rmtree(cache, ignore_errors=True)
     env = {**os.environ, "JAXSLIP_CACHE_DIR": cache, "PYTHONUNBUFFERED": "1"}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
-    result = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "runs": []}
+    result = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "robot": args.robot, "runs": []}
     for k in range(args.runs):
         out = os.path.join(work, f"tuned_{k}.json")
         cmd = [sys.executable, "-m", "jaxslip.cli", "tune", "--simulate", "random",
-               "--rollouts", str(args.rollouts), "--seconds", str(args.seconds),
+               "--robot", args.robot, "--rollouts", str(args.rollouts),
+               "--seconds", str(args.seconds),
                "--sim-batch", str(args.batch), "--out", out, *args.extra]  # fmt: skip
         log = os.path.join(args.logs or work, f"e2e_run{k}.log")
         os.makedirs(os.path.dirname(log), exist_ok=True)
