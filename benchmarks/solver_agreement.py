@@ -13,14 +13,15 @@ and compared with the converged C step: the contact-point velocity of each
 foot in W after the step (what the slip label thresholds at 0.05 m/s), each
 foot's normal contact force, and the generalised velocity change
 (relative error |dv - dv_ref| / |dv_ref|). Writes JSON to ``--out``; prints
-a table. CPU is enough:
+a table. ``--robot NAME|SPEC`` (default hyq): the robot (its presets, its contact
+threshold ``label_contact_min_n`` for "in contact"). CPU is enough:
 
     JAX_PLATFORMS=cpu python benchmarks/solver_agreement.py --solvers 4:8 1:4 1:5 2:4
 """
 
 import argparse
+import functools
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -29,63 +30,142 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
 REFERENCE = (100, 50, 1e-12)
+ROBOT = "hyq"  # the robot (a shipped name or a spec path): main sets it from --robot
+
+
+@functools.cache
+def robot_of():
+    from jaxslip import robots
+
+    return robots.load(ROBOT)
 
 
 def c_model(iters, ls, tol=None):
-    from jaxslip.model import hyq
-
-    m = hyq.hyq_model()
+    m = robot_of().mj_model()
     m.opt.iterations, m.opt.ls_iterations = iters, ls
     if tol is not None:
         m.opt.tolerance = tol
     return m
 
 
+def foot_normal_forces(model, data):
+    """(4,) normal force of each foot's contacts with anything, from mj_contactForce."""
+    foot_ids = [model.geom(g).id for g in robot_of().foot_geoms]
+    out = np.zeros(4)
+    force = np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        for leg, g in enumerate(foot_ids):
+            if g in (c.geom1, c.geom2) and c.dist <= 0:
+                mujoco.mj_contactForce(model, data, i, force)
+                out[leg] += force[0]
+    return out
+
+
+@functools.cache
+def _policy():
+    """The jitted planner + controller + patch friction of one step (as ``simulate.step``)."""
+    from jaxslip.model import controller, gait, kinematics, simulate, terrain
+
+    robot = robot_of()
+    dofs = np.asarray(robot.dof_index)
+
+    @jax.jit
+    def policy(params, ctrl_state, qpos, qvel, bias, contact, t):
+        q, qd = simulate.joints_of(robot, qpos, qvel)
+        truth = controller.RobotState(
+            qpos[:3], qpos[3:7], qvel[:3], qvel[3:6], q, qd, bias[dofs], contact
+        )
+        ref = gait.gait_reference(robot, params.gait, t)
+        ctrl_state, cmd = controller.control(
+            robot, params.ctrl, ctrl_state, truth, ref, params.gait.base_height_m
+        )
+        rot = controller.quat_to_mat(truth.base_quat_w)
+        feet_w = truth.base_pos_w + kinematics.foot_positions(robot, q) @ rot.T
+        return ctrl_state, cmd.tau, terrain.friction_at(params.terrain, feet_w[:, :2])
+
+    return policy
+
+
+def closed_loop(params, n_steps, model, on_step):
+    """One rollout in C MuJoCo with the JAX planner/controller in the loop.
+
+    ``tests/_csim.closed_loop`` for any robot (joints, dofs and actuators through
+    the robot's maps); ``on_step(k, data, mu)`` is called with the step's inputs
+    set, just before ``mj_step``.
+    """
+    from jaxslip.model import controller, simulate
+
+    robot = robot_of()
+    data = mujoco.MjData(model)
+    data.qpos[:] = np.asarray(simulate.initial_qpos(robot, params.init_xy_w, params.init_yaw))
+    mujoco.mj_forward(model, data)
+    policy = _policy()
+    foot_ids = [model.geom(g).id for g in robot.foot_geoms]
+    act = list(robot.actuator_index)
+    ctrl_state = controller.init_state(jnp.asarray(robot.q_nominal, jnp.float32))
+    contact = np.ones(4, bool)
+    for k in range(n_steps):
+        ctrl_state, tau, mu = policy(
+            params,
+            ctrl_state,
+            data.qpos.astype(np.float32),
+            data.qvel.astype(np.float32),
+            data.qfrc_bias.astype(np.float32),
+            jnp.asarray(contact),
+            np.float32(k * model.opt.timestep),
+        )
+        mu = np.asarray(mu)
+        model.geom_friction[foot_ids, 0] = mu
+        data.ctrl[:] = 0.0
+        data.ctrl[act] = np.asarray(tau)
+        on_step(k, data, mu)
+        mujoco.mj_step(model, data)
+        contact = foot_normal_forces(model, data) > robot.defaults.label_contact_min_n
+
+
 def sample_states(scenario, seconds, every, start_s):
     """Closed loop in C (converged solver); full states at every ``every``-th step."""
-    import _csim
-
     from jaxslip.model import scenarios
 
-    params = _csim.unbatch(scenarios.rollout_params(scenario, 0, np.arange(1), noise_scale=0.0))
+    robot = robot_of()
+    params = scenarios.rollout_params(robot, scenario, 0, np.arange(1), noise_scale=0.0)
+    params = jax.tree.map(lambda x: x[0], params)
+    start = int(round(start_s / robot.timestep_s))
     out = []
 
     def keep(k, data, mu):
-        if k >= start_s * 1000 and k % every == 0:
+        if k >= start and k % every == 0:
             out.append({"qpos": data.qpos.copy(), "qvel": data.qvel.copy(),
                         "warm": data.qacc_warmstart.copy(), "ctrl": data.ctrl.copy(),
                         "mu": np.asarray(mu, np.float64).copy()})  # fmt: skip
 
-    _csim.closed_loop(params, int(seconds * 1000), c_model(*REFERENCE), on_step=keep)
+    closed_loop(params, int(round(seconds / robot.timestep_s)), c_model(*REFERENCE), keep)
     return out
 
 
 def c_step(model, state):
     """One C step from ``state``; (qvel after, foot contact-point vel W (4,3), normals (4,))."""
-    import _csim
-
-    from jaxslip.model import hyq
-
-    feet = [model.geom(g).id for g in hyq.FOOT_GEOMS]
+    feet = [model.geom(g).id for g in robot_of().foot_geoms]
     model.geom_friction[feet, 0] = state["mu"]
     d = mujoco.MjData(model)
     d.qpos[:], d.qvel[:], d.ctrl[:] = state["qpos"], state["qvel"], state["ctrl"]
     d.qacc_warmstart[:] = state["warm"]
     mujoco.mj_step(model, d)
-    return d.qpos.copy(), d.qvel.copy(), _csim.foot_normal_forces(model, d)
+    return d.qpos.copy(), d.qvel.copy(), foot_normal_forces(model, d)
 
 
 def foot_vel_w(qpos, qvel):
-    from jaxslip.model import labels
+    from jaxslip.model import labels, simulate
 
-    f = jax.jit(
-        jax.vmap(
-            lambda p, v: labels.contact_point_velocities_w(p[3:7], v[:3], v[3:6], p[7:], v[6:])
-        )
-    )
+    robot = robot_of()
+
+    def one(p, v):
+        q, qd = simulate.joints_of(robot, p, v)
+        return labels.contact_point_velocities_w(robot, p[3:7], v[:3], v[3:6], q, qd)
+
+    f = jax.jit(jax.vmap(one))
     return np.asarray(f(jnp.asarray(qpos, jnp.float32), jnp.asarray(qvel, jnp.float32)))
 
 
@@ -95,7 +175,7 @@ def mjx_step(iters, ls, states):
 
     model = c_model(iters, ls)
     mx = mjx.put_model(model)
-    ids = simulate._ids()
+    ids = simulate._ids(robot_of())
     d0 = mujoco.MjData(model)
 
     def put(s):
@@ -128,12 +208,15 @@ def errors(qpos, qvel, normal, ref, states):
     v = foot_vel_w(qpos, qvel)
     dv_ref = ref[1] - np.stack([s["qvel"] for s in states])
     rel = np.linalg.norm(qvel - ref[1], axis=-1) / np.maximum(np.linalg.norm(dv_ref, axis=-1), 1e-9)
-    in_contact = ref[2] > 10.0
+    in_contact = ref[2] > robot_of().defaults.label_contact_min_n
     fv = np.linalg.norm((v - v_ref)[..., :2], axis=-1)[in_contact]
     fn = np.abs(normal - ref[2])[in_contact]
+    from jaxslip.model import labels
+
+    v_slip = labels.V_SLIP_MPS
     label_flip = (
-        (np.linalg.norm(v[..., :2], axis=-1) > 0.05)
-        != (np.linalg.norm(v_ref[..., :2], axis=-1) > 0.05)
+        (np.linalg.norm(v[..., :2], axis=-1) > v_slip)
+        != (np.linalg.norm(v_ref[..., :2], axis=-1) > v_slip)
     )[in_contact]
 
     def q(x):
@@ -149,6 +232,7 @@ def errors(qpos, qvel, normal, ref, states):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     ap.add_argument("--solvers", nargs="+", default=["4:8", "1:4", "1:5", "2:4"])
     ap.add_argument("--scenarios", nargs="+", default=["trot-one", "crawl-one"])
     ap.add_argument("--seconds", type=float, default=4.5)
@@ -156,6 +240,8 @@ def main():
     ap.add_argument("--every", type=int, default=10)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
+    global ROBOT
+    ROBOT = args.robot
 
     from jaxslip import data as dataset
 
@@ -170,6 +256,7 @@ def main():
         "date": time.strftime("%Y-%m-%d"),
         "versions": dataset.versions(),
         "device": dataset.device_info(),
+        "robot": robot_of().ref,
         "states": len(states),
         "scenarios": args.scenarios,
         "reference": {

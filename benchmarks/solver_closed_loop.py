@@ -8,6 +8,8 @@ trot-multi and a trot on uniform ground (mu 0.9), and prints per rollout
 whether it stayed upright, the slip-labelled samples per leg after the start
 transient, the slip fraction of contact samples on uniform ground (false
 slips; tests/test_simulate.py wants < 0.05 per leg) and the contact fractions.
+``--robot NAME|SPEC`` (default hyq): the robot (its presets, and the uniform-ground trot
+at the middle of its trot speed range, ``flat_trot_speed``: HyQ's 0.3 m/s).
 CPU is enough (one MJX compile per setting):
 
     JAX_PLATFORMS=cpu python benchmarks/solver_closed_loop.py 4:8 2:4 1:5 --out cl.json
@@ -25,41 +27,57 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-START = 600  # steps of the start transient left out, as in tests/test_simulate.py
+START_S = 0.6  # the start transient left out [s], as in tests/test_simulate.py
+
+
+def flat_trot_speed(robot) -> float:
+    """The uniform-ground trot's speed [m/s]: HyQ's 0.3 m/s, Froude-scaled to the robot."""
+    lo, hi = robot.defaults.trot_speed_mps
+    return lo + 0.5 * (hi - lo)  # HyQ: 0.1-0.5 -> 0.3
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("settings", nargs="+", help="ITERS:LS")
+    ap.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
 
     import _csim
 
-    from jaxslip import data
-    from jaxslip.model import hyq, scenarios, simulate
+    from jaxslip import data, robots
+    from jaxslip.model import scenarios, simulate
+
+    robot = robots.load(args.robot)
+
+    def preset(name):
+        return _csim.unbatch(scenarios.rollout_params(robot, name, 0, np.array([0])))
 
     layouts = {
-        "crawl-one": _csim.unbatch(scenarios.rollout_params("crawl-one", 0, np.array([0]))),
-        "trot-multi": _csim.unbatch(scenarios.rollout_params("trot-multi", 0, np.array([0]))),
-        "trot-flat": _csim.unbatch(scenarios.uniform_ground("trot", 0.3, 0.9)),
+        "crawl-one": preset("crawl-one"),
+        "trot-multi": preset("trot-multi"),
+        "trot-flat": _csim.unbatch(
+            scenarios.uniform_ground(robot, "trot", flat_trot_speed(robot), 0.9)
+        ),
     }
     params = jax.tree.map(lambda *x: jnp.stack(x), *layouts.values())
     keys = scenarios.sim_keys(0, np.arange(len(layouts)))
-    n_steps = int(round(args.seconds * 1000))
+    n_steps = int(round(args.seconds / robot.timestep_s))
+    start = int(round(START_S / robot.timestep_s))
     result = {"date": time.strftime("%Y-%m-%d"), "versions": data.versions(),
+              "robot": robot.ref,
               "device": data.device_info(), "layouts": list(layouts), "settings": []}  # fmt: skip
     for setting in args.settings:
         it, ls = (int(x) for x in setting.split(":"))
-        model = hyq.hyq_model()
+        model = robot.mj_model()
         model.opt.iterations, model.opt.ls_iterations = it, ls
         t0 = time.time()
         out = simulate.simulate_batch(
-            simulate.make_model(model), params, keys, n_steps, chunk_steps=250,
+            robot, simulate.make_model(robot, model), params, keys, n_steps, chunk_steps=250,
             fields=("slip_label", "contact_true"),
         )  # fmt: skip
-        lab, con = out["slip_label"][:, START:], out["contact_true"][:, START:]
+        lab, con = out["slip_label"][:, start:], out["contact_true"][:, start:]
         row = {
             "setting": setting,
             "wall_s": round(time.time() - t0, 1),
