@@ -1,12 +1,18 @@
 """How well does the slip-aware filter (jaxslip.estimate) separate slips, and track the base?
 
 Usage:  python experiments/estimator_study.py DATASET_DIR [--json OUT.json] [--no-grid]
+        [--robot NAME|SPEC]
+
+The robot (kinematics, foot radius, the contact estimate's F_min) is the dataset's (its
+manifest records it); ``--robot`` only names it for a dataset written before robots were
+recorded (default hyq, the only robot then).
 
 Over the truly-in-contact samples of the valid rollouts, per gait and pooled, it reports the
 AUC and the best one-threshold F1 (an upper bound for a one-threshold detector: the threshold is
 chosen on the same data, as in ../shared/analysis/signal_study.py) of the slip speed
 (``slip_speed``: the horizontal part of each leg's innovation) low-pass filtered at 20 Hz (SPEC
-§10 filter), with the filter fed contact estimated from the joint torques (SPEC §3, F_min 50 N)
+§10 filter), with the filter fed contact estimated from the joint torques (SPEC §3, the
+robot's F_min: 50 N for HyQ)
 and with the true contact. It also reports the base-velocity error of the filter and of plain
 leg odometry (``leg_odometry``, same contact): horizontal RMSE, i.e. the estimate rotated into W
 with the true attitude (``base_quat_w``) and compared with ``base_vel_w`` in x and y (a
@@ -25,6 +31,7 @@ measured joints, contact from torques); the truth is used only to score it.
 """
 
 import argparse
+import functools
 import json
 import time
 
@@ -33,10 +40,11 @@ import jax.numpy as jnp
 import numpy as np
 from stance_gains import lowpass  # experiments/, the script folder
 
-from jaxslip import estimate, rotations
+from jaxslip import data, estimate, robots, rotations
 from jaxslip.data import load_rollouts
 from jaxslip.model import contact as contact_model
-from jaxslip.model import hyq, kinematics
+from jaxslip.model import kinematics
+from jaxslip.tune import dataset
 
 jax.config.update("jax_enable_x64", True)
 
@@ -57,24 +65,26 @@ def separation(score: np.ndarray, label: np.ndarray) -> tuple[float, float, floa
     return float(auc), float(f1[i]), float(score[order][i])
 
 
-def estimated_contact(d: dict, f_min: float = 50.0, chunk: int = 4) -> np.ndarray:
-    fn = jax.jit(contact_model.estimate_contact, static_argnames=("f_min",))
+def estimated_contact(robot, d: dict, f_min: float | None = None, chunk: int = 4) -> np.ndarray:
+    """Contact from the joint torques (SPEC §3); ``f_min`` None: the robot's."""
+    f_min = robot.contact_f_min_n if f_min is None else f_min
+    fn = jax.jit(contact_model.estimate_contact, static_argnames=("robot", "f_min"))
     keys = ("q", "qd", "tau", "gravity_b")
     out = [
-        np.asarray(fn(*(d[k][i : i + chunk] for k in keys), f_min=f_min)[1])
+        np.asarray(fn(robot, *(d[k][i : i + chunk] for k in keys), f_min=f_min)[1])
         for i in range(0, d["q"].shape[0], chunk)
     ]
     return np.concatenate(out, axis=0)
 
 
-def contact_point_kinematics(q, qd, foot_pos_b, foot_vel_b, gravity_b, chunk: int = 4):
+def contact_point_kinematics(robot, q, qd, foot_pos_b, foot_vel_b, gravity_b, chunk: int = 4):
     """Positions and velocities (relative to B) of the feet's contact points, in B."""
-    fn = jax.jit(kinematics.leg_kinematics)
+    fn = jax.jit(functools.partial(kinematics.leg_kinematics, robot))
     axes = np.concatenate(
         [np.asarray(fn(q[i : i + chunk]).axis_b) for i in range(0, q.shape[0], chunk)]
     )  # (N, T, 4, 3 joints, 3)
     omega_rel = np.einsum("ntlkj,ntlk->ntlj", axes, qd.reshape(qd.shape[:-1] + (4, 3)))
-    down = hyq.FOOT_RADIUS_M * gravity_b[..., None, :]
+    down = robot.foot_radius_m * gravity_b[..., None, :]
     return foot_pos_b + down, foot_vel_b + np.cross(omega_rel, down)
 
 
@@ -134,7 +144,8 @@ def kick_recovery(d, inputs, defaults, kick_mps=0.3, at_s=3.0):
     error over the rollouts 0.5, 1, 2 and 5 s later, per restore weight ρ. With ρ = 0 no leg
     passes the gate again until P has grown enough, which takes tens of seconds.
     """
-    k = int(at_s / float(np.median(np.diff(d["t"]))))
+    dt = float(np.median(np.diff(d["t"])))
+    k = int(at_s / dt)
     first = jax.tree.map(lambda x: x[:, :k], inputs)
     rest = jax.tree.map(lambda x: x[:, k:], inputs)
     run = jax.jit(jax.vmap(estimate.run, in_axes=(0, None, 0)))
@@ -150,7 +161,7 @@ def kick_recovery(d, inputs, defaults, kick_mps=0.3, at_s=3.0):
         _, o = run(rest, p, state)
         err = np.einsum("ntij,ntj->nti", d["rot"][:, k:], np.asarray(o.base_vel_b))[..., :2]
         err = np.linalg.norm(err - d["base_vel_w"][:, k:, :2], axis=-1)
-        after = {f"{s:g}s": float(err[:, int(s * 1000)].max()) for s in (0.5, 1.0, 2.0, 5.0)}
+        after = {f"{s:g}s": float(err[:, int(round(s / dt))].max()) for s in (0.5, 1.0, 2.0, 5.0)}
         out[f"rho={rho:g}"] = after
         print(f"  rho {rho:5g}: " + "  ".join(f"{key} {v:.3f}" for key, v in after.items()))
     return out
@@ -161,8 +172,15 @@ def main():
     ap.add_argument("data")
     ap.add_argument("--json", help="write all numbers here")
     ap.add_argument("--no-grid", action="store_true", help="skip the sensitivity grid")
+    ap.add_argument("--robot", default=None, help="the robot of a dataset that records none "
+                    "(older datasets; default hyq)")  # fmt: skip
     args = ap.parse_args()
 
+    manifest = data.load_manifest(args.data)
+    if "robot" in manifest or args.robot is None:
+        robot = dataset.robot_of_manifest(manifest, args.data)
+    else:
+        robot = robots.load(args.robot)
     d = load_rollouts(args.data)
     sel = d["valid"].astype(bool)
     n_all = sel.size
@@ -181,7 +199,7 @@ def main():
         "ice": {"all": np.ones(n, bool), "ice": ice, "no_ice": ~ice},
     }
     t0 = time.perf_counter()
-    contacts = {"estimated": estimated_contact(d), "true": d["contact_true"]}
+    contacts = {"estimated": estimated_contact(robot, d), "true": d["contact_true"]}
     t_contact = time.perf_counter() - t0
     est_c = contacts["estimated"]
     agree = float((est_c == d["contact_true"]).mean())
@@ -206,7 +224,7 @@ def main():
         for c in contacts
     }
     pos_c, vel_c = contact_point_kinematics(
-        d["q"], d["qd"], d["foot_pos_b"], d["foot_vel_b"], d["gravity_b"]
+        robot, d["q"], d["qd"], d["foot_pos_b"], d["foot_vel_b"], d["gravity_b"]
     )
     for c in contacts:
         inputs[f"{c}, contact point"] = inputs[c]._replace(
@@ -214,6 +232,7 @@ def main():
         )
     report = {
         "dataset": args.data,
+        "robot": robot.ref,
         "rollouts_valid": int(n),
         "crawl": int((gait == "crawl").sum()),
         "trot": int((gait == "trot").sum()),

@@ -17,7 +17,9 @@ Stages (wall clock of each in ``timings.json``):
    base-velocity horizontal RMSE of the estimator and of plain leg odometry.
 
 Usage (GPU): ``python experiments/gpu_estimator.py --train 4096 --test 1024 --out OUT``;
-``--quick`` runs a tiny version on the CPU (checks the script).
+``--quick`` runs a tiny version on the CPU (checks the script). ``--robot NAME|SPEC``
+(default hyq): the robot simulated; every config records it (and its contact F_min, the
+tuned config's, is the robot's default).
 """
 
 import argparse
@@ -34,7 +36,7 @@ METRICS = ("f1", "precision", "recall", "event_recall", "latency_ms_median",
 DURATIONS_S = (0.0, 0.004, 0.008, 0.012)
 
 
-def walking_quality(ds) -> dict:
+def walking_quality(ds, skip_s: float = 2.0) -> dict:
     """Trunk attitude and speed per gait on the held-out rollouts (after the 2 s start).
 
     |roll|, |pitch| 99th percentiles [deg] of the deviation from each rollout's mean,
@@ -45,18 +47,21 @@ def walking_quality(ds) -> dict:
 
     a = ds.arrays
     valid = np.asarray(a["valid"], bool)
+    t = np.asarray(a["t"], np.float64)
+    dt = float(t[1] - t[0])
+    skip = int(round(skip_s / dt))
     out = {}
     for g in ("crawl", "trot"):
         sel = np.asarray(a["gait"]).astype(str) == g
         if not sel.any():
             continue
-        q = np.asarray(a["base_quat_w"][sel & valid][:, 2000:], np.float64)
+        q = np.asarray(a["base_quat_w"][sel & valid][:, skip:], np.float64)
         r = rotations.quat_to_mat(q)
         roll = np.arctan2(r[..., 2, 1], r[..., 2, 2])
         pitch = np.arcsin(np.clip(-r[..., 2, 0], -1, 1))
         dev = lambda x: np.abs(x - x.mean(axis=1, keepdims=True))  # noqa: E731
-        rate = np.diff(roll, axis=1) / 1e-3
-        speed = np.linalg.norm(np.asarray(a["base_vel_w"][sel & valid][:, 2000:, :2]), axis=-1)
+        rate = np.diff(roll, axis=1) / dt
+        speed = np.linalg.norm(np.asarray(a["base_vel_w"][sel & valid][:, skip:, :2]), axis=-1)
         out[g] = {
             "rollouts": int(sel.sum()), "valid": int((sel & valid).sum()),
             "roll_p99_deg": float(np.degrees(np.percentile(dev(roll), 99))),
@@ -69,6 +74,7 @@ def walking_quality(ds) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     ap.add_argument("--train", type=int, default=4096)
     ap.add_argument("--test", type=int, default=1024)
     ap.add_argument("--seconds", type=float, default=10.0)
@@ -104,7 +110,8 @@ def main() -> None:
 
     t_start = time.perf_counter()
     train = stage("simulate_train", lambda: generate.simulate_scenario(
-        "random", args.train, args.seconds, 0, batch=min(args.batch, args.train)))  # fmt: skip
+        "random", args.train, args.seconds, 0, batch=min(args.batch, args.train),
+        robot=args.robot))  # fmt: skip
     est_cfg = tuner.TunerConfig(steps=args.steps, batch_rollouts=args.windows,
                                 window_s=args.window_s, eval_every=10, patience=8)  # fmt: skip
     est_summary = stage(
@@ -140,16 +147,19 @@ def main() -> None:
     ok = [r for r in choice if r["false_alarms_per_min"] <= 1.0] or choice
     best_d = max(ok, key=lambda r: r["f1"])["min_duration_s"]
     debounced = runtime.make_config(det, tuned.params._replace(min_duration_s=np.float64(best_d)),
-                                    tuned.contact_f_min, tuned.provenance)  # fmt: skip
+                                    tuned.contact_f_min, tuned.provenance,
+                                    robot=tuned.robot)  # fmt: skip
     runtime.save_config(debounced, out / "tuned_estimator_debounced.json")
     loaded = val = train = None  # frees host memory for the held-out rollouts
 
     test = stage("simulate_test", lambda: generate.simulate_scenario(
-        "random", args.test, args.seconds, 1, batch=min(args.batch, args.test)))  # fmt: skip
+        "random", args.test, args.seconds, 1, batch=min(args.batch, args.test),
+        robot=args.robot))  # fmt: skip
     f_min = tuned.contact_f_min
 
     def cfg(det, values):
-        return runtime.make_config(det, core.make_params(det, **values), f_min)
+        return runtime.make_config(det, core.make_params(det, **values), f_min,
+                                   robot=tuned.robot)  # fmt: skip
 
     methods = {
         "thesis defaults (trot, p 95, per-rollout)": (cfg(thesis.DETECTOR, thesis.DEFAULTS["trot"]),
@@ -205,6 +215,7 @@ def main() -> None:
     res["tuned_estimator"] = json.loads((out / "tuned_estimator.json").read_text())["params"]
     res["tuned_thesis"] = json.loads((out / "tuned_thesis.json").read_text())["params"]
     res["tune_history_estimator"] = {k: est_summary["history"][k] for k in ("eval_step", "val_f1")}
+    res["robot"] = tuned.robot.ref if tuned.robot is not None else args.robot
     res["versions"] = data.versions()
     res["device"] = data.device_info()
     res["date"] = time.strftime("%Y-%m-%d")

@@ -15,6 +15,10 @@ Writes ``OUT/timings.json``, ``OUT/summary.json``, ``OUT/heatmap_ice_speed.png``
 ``OUT/noise.png``, the tuned config and the tune report; datasets go to
 ``--work`` (large: 0.6 kB per rollout-step, 6 GB per 1000 rollouts of 10 s).
 
+``--robot NAME|SPEC`` (default hyq): the robot simulated (``jaxslip simulate --robot``;
+tune and evaluate read it from the datasets); the heatmap's speed bins are HyQ's,
+Froude-scaled to the robot (``speed_edges``).
+
 Usage (GPU): ``python experiments/gpu_sweep.py --train 4096 --test 1024 --out OUT --work /tmp/w``
 """
 
@@ -31,10 +35,19 @@ import numpy as np
 
 METRIC_KEYS = ("f1", "event_recall", "precision", "recall")
 ICE_EDGES = (0.03, 0.06, 0.09, 0.12, 0.15)
-# mean trunk speed |v_xy| (``dataset.rollout_factors``): in crawl it is dominated by
-# the sideways shifts between support triangles (0.09-0.13 m/s measured), not by
-# the commanded 0.01-0.04 m/s forward speed
+# mean trunk speed |v_xy| (``dataset.rollout_factors``) of HyQ: in crawl it is dominated
+# by the sideways shifts between support triangles (0.09-0.13 m/s measured), not by
+# the commanded 0.01-0.04 m/s forward speed; ``speed_edges`` scales them to a robot
 SPEED_EDGES = {"crawl": (0.08, 0.095, 0.11, 0.13), "trot": (0.1, 0.2, 0.3, 0.45)}
+
+
+def speed_edges(robot) -> dict:
+    """``SPEED_EDGES`` for ``robot``: times its speed scale over HyQ's (the Froude ratio of
+    their default trot speed ranges, ``robot.defaults.trot_speed_mps``; 1 for HyQ)."""
+    from jaxslip import robots
+
+    scale = robot.defaults.trot_speed_mps[1] / robots.load("hyq").defaults.trot_speed_mps[1]
+    return {g: tuple(float(f"{e * scale:.3g}") for e in edges) for g, edges in SPEED_EDGES.items()}
 
 
 def run_stage(name: str, args: list[str], timings: dict) -> None:
@@ -47,17 +60,19 @@ def run_stage(name: str, args: list[str], timings: dict) -> None:
         raise SystemExit(f"stage {name} failed with exit {proc.returncode}")
 
 
-def thesis_config(path: pathlib.Path, tuned: dict) -> None:
-    """Thesis trot defaults (m 0.3, p 95 %, ε_p 0.03) with the tuned run's contact input."""
+def thesis_config(path: pathlib.Path, tuned_path: pathlib.Path) -> None:
+    """Thesis trot defaults (m 0.3, p 95 %, ε_p 0.03) with the tuned run's contact input
+    and robot."""
     from jaxslip.detect import core, runtime, thesis
 
+    tuned = runtime.load_config(tuned_path)
     params = core.make_params(thesis.DETECTOR, **thesis.DEFAULTS["trot"])
     note = {"note": "thesis defaults; eps_v recomputed per log (percentile mode)"}
-    cfg = runtime.make_config(thesis.DETECTOR, params, tuned["contact_f_min"], note)
+    cfg = runtime.make_config(thesis.DETECTOR, params, tuned.contact_f_min, note, tuned.robot)
     runtime.save_config(cfg, path)
 
 
-def binned_quality(cfg_path: pathlib.Path, data_dir: pathlib.Path) -> dict:
+def binned_quality(cfg_path: pathlib.Path, data_dir: pathlib.Path, edges=None) -> dict:
     """F1 and event recall of a config per (gait, ice μ bin, speed bin) of the rollouts."""
     from jaxslip.detect import runtime
     from jaxslip.tune import dataset, evaluate
@@ -66,8 +81,8 @@ def binned_quality(cfg_path: pathlib.Path, data_dir: pathlib.Path) -> dict:
     loaded = dataset.load(data_dir, cfg.det.inputs, "estimated", cfg.contact_f_min)
     flags = evaluate.detector_flags(cfg.det, cfg.params, loaded.batch)
     f = loaded.factors
-    out = {}
-    for gait_name, speed_edges in SPEED_EDGES.items():
+    out = {"speed_edges": edges or SPEED_EDGES}
+    for gait_name, speed_edges in (edges or SPEED_EDGES).items():
         cells = []
         for i in range(len(ICE_EDGES) - 1):
             row = []
@@ -98,12 +113,14 @@ def heatmap_png(cells: dict, path: pathlib.Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for ax, (gait_name, rows) in zip(axes, cells.items(), strict=True):
+    edges = cells.get("speed_edges", SPEED_EDGES)
+    grids = {k: v for k, v in cells.items() if k != "speed_edges"}
+    for ax, (gait_name, rows) in zip(axes, grids.items(), strict=True):
         img = np.array(
             [[c.get("f1") if c.get("f1") is not None else np.nan for c in r] for r in rows]
         )
         im = ax.imshow(img, origin="lower", aspect="auto", vmin=0, vmax=1, cmap="viridis")
-        se = SPEED_EDGES[gait_name]
+        se = edges[gait_name]
         ax.set_xticks(
             range(len(se) - 1), [f"{a:g}–{b:g}" for a, b in zip(se, se[1:], strict=False)]
         )
@@ -148,6 +165,7 @@ def noise_png(points: list[dict], path: pathlib.Path) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     parser.add_argument("--train", type=int, default=4096)
     parser.add_argument("--test", type=int, default=1024)
     parser.add_argument("--noise-scales", type=float, nargs="*", default=[0.0, 3.0])
@@ -167,7 +185,8 @@ def main() -> None:
     t_start = time.perf_counter()
     run_stage(
         "simulate_train",
-        ["simulate", "--scenario", "random", "--rollouts", str(args.train), "--seconds", sec,
+        ["simulate", "--robot", args.robot, "--scenario", "random",
+         "--rollouts", str(args.train), "--seconds", sec,
          "--seed", "0", "--batch", str(args.batch), "--out", str(work / "train")],
         timings,
     )  # fmt: skip
@@ -190,7 +209,7 @@ def main() -> None:
         t0 = time.perf_counter()
         generate.generate_dataset(
             work / name, "random", n, args.seconds, seed=1, batch=args.test_batch,
-            noise_scale=scale,
+            noise_scale=scale, robot=args.robot,
         )  # fmt: skip
         timings[f"simulate_{name}"] = round(time.perf_counter() - t0, 1)
         t0 = time.perf_counter()
@@ -200,14 +219,15 @@ def main() -> None:
         noise_points.append({"noise_scale": scale, **{k: ev[k] for k in METRIC_KEYS}})
         print(f"== {name}: F1 {ev['f1']} event recall {ev['event_recall']}", flush=True)
         (out / "timings.json").write_text(json.dumps(timings, indent=1))
-    tuned = json.loads((out / "tuned.json").read_text())
-    thesis_config(out / "thesis_trot_defaults.json", tuned)
+    thesis_config(out / "thesis_trot_defaults.json", out / "tuned.json")
     ev = pipeline.evaluate_dataset(
         str(out / "thesis_trot_defaults.json"), str(work / "test"), eps_v_mode="percentile"
     )
     (out / "evaluation_thesis.json").write_text(json.dumps(ev, indent=1))
     t0 = time.perf_counter()
-    cells = binned_quality(out / "tuned.json", work / "test")
+    from jaxslip import robots
+
+    cells = binned_quality(out / "tuned.json", work / "test", speed_edges(robots.load(args.robot)))
     (out / "heatmap_ice_speed.json").write_text(json.dumps(cells, indent=1))
     heatmap_png(cells, out / "heatmap_ice_speed.png")
     timings["heatmap"] = round(time.perf_counter() - t0, 1)

@@ -15,7 +15,7 @@ many are invalid, plus the time of each chunk after the first (the first compile
   earlier name ``tf32_emulation.py``): ``results/tf32_emulation.json``.
 
   python experiments/precision_check.py [--emulate-tf32] [--rollouts 16] [--seconds 10]
-      [--seed 1] [--batch N] [--out FILE.json]
+      [--seed 1] [--batch N] [--robot NAME|SPEC] [--out FILE.json]
 """
 
 import argparse
@@ -51,7 +51,7 @@ def _dot_tf32(lhs, rhs, *args, precision=None, **kwargs):
     return _DOT(lhs, rhs, *args, precision=precision, **kwargs)
 
 
-def run(precision, rollouts: int, seconds: float, seed: int, batch: int) -> dict:
+def run(precision, rollouts: int, seconds: float, seed: int, batch: int, robot="hyq") -> dict:
     """Simulates the rollouts with ``simulate.MATMUL_PRECISION = precision``; one result row."""
     simulate.MATMUL_PRECISION = precision
     jax.clear_caches()  # the precision is read while tracing
@@ -59,7 +59,7 @@ def run(precision, rollouts: int, seconds: float, seed: int, batch: int) -> dict
     stamps = []
     t0 = time.perf_counter()
     ds = generate.simulate_scenario(
-        "random", rollouts, seconds, seed, batch=batch,
+        "random", rollouts, seconds, seed, batch=batch, robot=robot,
         on_progress=lambda done, total: stamps.append(time.perf_counter()),
     )  # fmt: skip
     gait = np.asarray(ds.arrays["gait"]).astype(str)
@@ -78,6 +78,7 @@ def run(precision, rollouts: int, seconds: float, seed: int, batch: int) -> dict
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     ap.add_argument("--emulate-tf32", action="store_true", help="CPU: round dots as TF32 does")
     ap.add_argument("--rollouts", type=int, default=16)
     ap.add_argument("--seconds", type=float, default=10.0)
@@ -93,7 +94,14 @@ def main():
               "device": data.device_info(), "args": vars(args), "rows": []}  # fmt: skip
     for precision in (None, "highest"):
         record["rows"].append(
-            run(precision, args.rollouts, args.seconds, args.seed, args.batch or args.rollouts)
+            run(
+                precision,
+                args.rollouts,
+                args.seconds,
+                args.seed,
+                args.batch or args.rollouts,
+                args.robot,
+            )  # fmt: skip
         )
         if args.out:
             with open(args.out, "w") as f:

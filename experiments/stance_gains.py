@@ -19,6 +19,12 @@ A setting may also give the force distribution's moment weight k
 crawl); ``benchmarks/bench_walking.py`` reports the same separability numbers
 for the current controller.
 
+``--robot NAME|SPEC`` (default hyq): the robot. ``SETTINGS`` are HyQ's numbers; for
+another robot each is scaled by the ratio of that robot's default to HyQ's
+(``kp_joint_stance``, ``kd_joint_stance``, ``kd_vel_xy``: the derived gains of
+``robot.defaults``), so the sweep spans the same stiffnesses in the robot's own
+units; ``--settings`` values are taken as they are (the robot's units).
+
 Usage (GPU): ``python experiments/stance_gains.py --rollouts 128 --out results/stance_gains.json``
 """
 
@@ -31,7 +37,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-# (label, kp_stance, kd_stance, kd_vel_xy)
+# (label, kp_stance, kd_stance, kd_vel_xy): HyQ's values (scaled for another robot,
+# ``scaled_settings``)
 SETTINGS = [
     ("stiff 300/8 (before)", 300.0, 8.0, 300.0),
     ("150/6", 150.0, 6.0, 300.0),
@@ -42,6 +49,25 @@ SETTINGS = [
     ("40/4 vxy1000", 40.0, 4.0, 1000.0),
     ("20/3 vxy1000", 20.0, 3.0, 1000.0),
 ]
+
+
+SCALED_FIELDS = ("kp_joint_stance", "kd_joint_stance", "kd_vel_xy")
+
+
+def scaled_settings(robot) -> list[tuple]:
+    """``SETTINGS`` for ``robot``: each gain times the robot's default over HyQ's."""
+    from jaxslip import robots
+
+    hyq = robots.load("hyq")
+    ratio = [getattr(robot.defaults, f) / getattr(hyq.defaults, f) for f in SCALED_FIELDS]
+    out = []
+    for label, *gains in SETTINGS:
+        values = [g * r for g, r in zip(gains, ratio, strict=True)]
+        if any(abs(r - 1.0) > 1e-12 for r in ratio):
+            kp, kd, kv = values
+            label = f"{label} as HyQ = {kp:.3g}/{kd:.3g} vxy{kv:.3g}"
+        out.append((label, *values))
+    return out
 
 
 def lowpass(x: np.ndarray, cutoff_hz: float, dt: float = 1e-3) -> np.ndarray:
@@ -84,7 +110,7 @@ def best_and_f1(dv, dp, positive, bins=64):
     return float(f1[j, k]), float(ea[j]), float(eb[k])
 
 
-def evaluate(out: dict, sl: slice) -> dict:
+def evaluate(out: dict, sl: slice, dt: float = 1e-3) -> dict:
     valid = out["valid"][sl]
     ct = out["contact_true"][sl][valid]
     lab = out["slip_label"][sl][valid]
@@ -97,7 +123,7 @@ def evaluate(out: dict, sl: slice) -> dict:
         "slip_frac_of_ice_contact": float((lab & ice).sum() / max((ct & ice).sum(), 1)),
         "slip_frac_off_ice_contact": float((lab & ~ice).sum() / max((ct & ~ice).sum(), 1)),
     }
-    dp = lowpass(np.abs(np.linalg.norm(pd, axis=-1) - np.linalg.norm(p, axis=-1)), 20.0)
+    dp = lowpass(np.abs(np.linalg.norm(pd, axis=-1) - np.linalg.norm(p, axis=-1)), 20.0, dt)
     mask = ct.reshape(-1)
     pos = lab.reshape(-1)[mask]
     res["auc_dp"] = auc(dp.reshape(-1)[mask], pos)
@@ -105,7 +131,7 @@ def evaluate(out: dict, sl: slice) -> dict:
     res["stance_vel_err_median_mps"] = float(np.median(err[ct & ~lab]))
     res["slip_vel_err_median_mps"] = float(np.median(err[lab])) if lab.any() else None
     for m in (0.1, 0.3, 1.0):
-        dv = lowpass(np.sqrt((((vd - v) / (np.abs(vd) + m)) ** 2).sum(-1)), 20.0)
+        dv = lowpass(np.sqrt((((vd - v) / (np.abs(vd) + m)) ** 2).sum(-1)), 20.0, dt)
         dvm = dv.reshape(-1)[mask]
         res[f"auc_dv_m{m}"] = auc(dvm, pos)
         f1, ea, eb = best_and_f1(dvm, dp.reshape(-1)[mask], pos)
@@ -115,6 +141,7 @@ def evaluate(out: dict, sl: slice) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     parser.add_argument("--rollouts", type=int, default=128, help="per setting")
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
@@ -126,10 +153,12 @@ def main() -> None:
         help="KP,KD,KVXY[,K] (K: the controller's moment_scale_per_m; default: the first sweep)",
     )
     args = parser.parse_args()
+    from jaxslip import robots
     from jaxslip.model import controller
 
-    k_default = float(controller.default_params().moment_scale_per_m)
-    settings = [(*s, k_default) for s in SETTINGS]
+    robot = robots.load(args.robot)
+    k_default = float(controller.default_params(robot).moment_scale_per_m)
+    settings = [(*s, k_default) for s in scaled_settings(robot)]
     if args.settings:
         settings = []
         for text in args.settings:
@@ -138,10 +167,10 @@ def main() -> None:
 
     from jaxslip.model import scenarios, simulate
 
-    mx = simulate.make_model()
+    mx = simulate.make_model(robot)
     r = args.rollouts
     idx = np.arange(r)
-    base = scenarios.rollout_params("random", args.seed, idx, seconds=args.seconds)
+    base = scenarios.rollout_params(robot, "random", args.seed, idx, seconds=args.seconds)
     keys = scenarios.sim_keys(args.seed, idx)
     parts = []
     for _, kp, kd, kv, k in settings:
@@ -159,14 +188,17 @@ def main() -> None:
     params = jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
     all_keys = jnp.concatenate([keys] * len(settings))
     t0 = time.perf_counter()
-    out = simulate.simulate_batch(mx, params, all_keys, int(round(args.seconds * 1000)), 1000)
+    dt = robot.timestep_s
+    n_steps = int(round(args.seconds / dt))
+    out = simulate.simulate_batch(robot, mx, params, all_keys, n_steps, min(n_steps, 1000))
     sim_s = time.perf_counter() - t0
     from jaxslip.model import gait
 
     trot = np.asarray(base.gait.gait) == gait.TROT
-    results = {"seconds": args.seconds, "seed": args.seed, "simulate_s": sim_s, "settings": []}
+    results = {"robot": robot.ref, "seconds": args.seconds, "seed": args.seed,
+               "simulate_s": sim_s, "settings": []}  # fmt: skip
     for i, (label, kp, kd, kv, k) in enumerate(settings):
-        res = evaluate(out, slice(i * r, (i + 1) * r))
+        res = evaluate(out, slice(i * r, (i + 1) * r), dt)
         res.update(label=label, kp_stance=kp, kd_stance=kd, kd_vel_xy=kv, moment_scale_per_m=k)
         v = out["valid"][i * r : (i + 1) * r]
         res.update(

@@ -25,9 +25,13 @@ with contact estimated from the joint torques (SPEC §3), and writes to
   metrics, which legs the labels land on, and per-leg signal diagnostics
   (each signal inside true slips vs the rest of stance).
 
-Usage: ``python experiments/crawl_one.py [--tuned A.json ...] [--out DIR]
-[--seed N] [--cache DIR]`` (``--cache``: store / reuse the simulated rollout,
-to redo detection and figures without simulating again).
+Usage: ``python experiments/crawl_one.py [--robot NAME|SPEC] [--tuned A.json ...]
+[--out DIR] [--seed N] [--seconds S] [--cache DIR]`` (``--robot``: default hyq; another
+robot's results go to ``results/<scenario>-<robot>/`` unless ``--out``; ``--seconds``:
+shorter than the preset's default for a quick check; ``--cache``: store / reuse the
+simulated rollout, to redo detection and figures without simulating again). The
+contact estimate's F_min is the robot's (``robot.contact_f_min_n``; HyQ 50 N); the
+Focchi baselines' thresholds are the thesis's (HyQ) values.
 """
 
 import argparse
@@ -40,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslip.detect.thesis import DEFAULTS as THESIS_PARAMS  # SPEC §4 hand-tuned values
-from jaxslip.model.hyq import LEGS
+from jaxslip.schema import LEGS
 
 SLIPPING_LEGS = {
     "crawl-one": (0,),
@@ -50,21 +54,22 @@ SLIPPING_LEGS = {
 }
 
 
-def simulate(scenario: str, seed: int):
+def simulate(robot, scenario: str, seed: int, seconds: float | None = None):
     from jaxslip.model import scenarios, simulate
 
-    mx = simulate.make_model()
+    mx = simulate.make_model(robot)
     idx = np.array([0])
-    params = scenarios.rollout_params(scenario, seed, idx)
-    n_steps = int(scenarios.DEFAULT_SECONDS[scenario] * 1000)
-    out = simulate.simulate_batch(mx, params, scenarios.sim_keys(seed, idx), n_steps)
+    seconds = scenarios.DEFAULT_SECONDS[scenario] if seconds is None else seconds
+    params = scenarios.rollout_params(robot, scenario, seed, idx, seconds=seconds)
+    n_steps = int(round(seconds / robot.timestep_s))
+    out = simulate.simulate_batch(robot, mx, params, scenarios.sim_keys(seed, idx), n_steps)
     return {k: (v if k == "t" else v[0]) for k, v in out.items()}
 
 
-def estimated_contact(d, f_min):
+def estimated_contact(robot, d, f_min):
     from jaxslip.model import contact
 
-    _, est = contact.estimate_contact(d["q"], d["qd"], d["tau"], d["gravity_b"], f_min)
+    _, est = contact.estimate_contact(robot, d["q"], d["qd"], d["tau"], d["gravity_b"], f_min)
     return np.asarray(est)
 
 
@@ -107,8 +112,9 @@ def run_baselines(d, gait_name):
 def metrics(pred, d):
     from jaxslip.detect import metrics as m
 
+    dt = float(d["t"][1] - d["t"][0])
     per_leg, pooled = m.detection_metrics(
-        jnp.asarray(pred), jnp.asarray(d["slip_label"]), jnp.asarray(d["contact_true"]), 1e-3
+        jnp.asarray(pred), jnp.asarray(d["slip_label"]), jnp.asarray(d["contact_true"]), dt
     )
 
     def clean(x):
@@ -271,7 +277,7 @@ def _spans(ax, t, mask, color, alpha, label=None, y=(0.0, 1.0)):
 COLORS = ("tab:brown", "tab:cyan", "tab:olive", "tab:pink")
 
 
-def figures(d, thesis, base, cfg, out, scenario, others=None):
+def figures(robot, d, thesis, base, cfg, out, scenario, others=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -392,7 +398,7 @@ def figures(d, thesis, base, cfg, out, scenario, others=None):
     rot = jax.vmap(controller.quat_to_mat)(jnp.asarray(d["base_quat_w"]))
     feet_w = np.asarray(
         d["base_pos_w"][:, None, :] + jnp.einsum("tij,tlj->tli", rot, kinematics.foot_positions(
-            jnp.asarray(d["q"]))))  # fmt: skip
+            robot, jnp.asarray(d["q"]))))  # fmt: skip
     fig = Figure(figsize=(12, 8), layout="constrained")
     axes = fig.subplots(4, 2, sharex=True)
     for leg in range(4):
@@ -430,23 +436,32 @@ def figures(d, thesis, base, cfg, out, scenario, others=None):
 
 def main(scenario: str, argv=None):
     parser = argparse.ArgumentParser(description=f"thesis scenario {scenario}")
+    parser.add_argument("--robot", default="hyq", help="a shipped robot (hyq, go1) or a spec file")
     parser.add_argument("--tuned", nargs="*", default=[],
                         help="tuned configs (jaxslip tune) to run as well")  # fmt: skip
     parser.add_argument("--out", default=None, help="output directory")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seconds", type=float, default=None,
+                        help="rollout length (default: the preset's)")  # fmt: skip
     parser.add_argument("--cache", help="directory: reuse / store the simulated rollout (npz)")
     args = parser.parse_args(argv)
+    from jaxslip import robots
     from jaxslip.detect import runtime
 
+    robot = robots.load(args.robot)
     gait_name = scenario.split("-")[0]
-    out = pathlib.Path(args.out or pathlib.Path(__file__).parent / "results" / scenario)
+    name = scenario if robot.name == robots.DEFAULT else f"{scenario}-{robot.name}"
+    out = pathlib.Path(args.out or pathlib.Path(__file__).parent / "results" / name)
     out.mkdir(parents=True, exist_ok=True)
-    cache = pathlib.Path(args.cache) / f"{scenario}-{args.seed}.npz" if args.cache else None
+    length = "" if args.seconds is None else f"-{args.seconds:g}s"
+    stem = f"{scenario}-{args.seed}{length}"
+    stem = stem if robot.name == robots.DEFAULT else f"{robot.name}-{robot.digest}-{stem}"
+    cache = pathlib.Path(args.cache) / f"{stem}.npz" if args.cache else None
     if cache is not None and cache.exists():
         with np.load(cache) as z:
             d = dict(z)
     else:
-        d = simulate(scenario, args.seed)
+        d = simulate(robot, scenario, args.seed, args.seconds)
         if cache is not None:
             cache.parent.mkdir(parents=True, exist_ok=True)
             np.savez(cache, **d)
@@ -456,17 +471,20 @@ def main(scenario: str, argv=None):
     from jaxslip.detect import core
     from jaxslip.detect import thesis as thesis_mod
 
+    f_min = robot.contact_f_min_n
     cfg = runtime.make_config(
         thesis_mod.DETECTOR, core.make_params(thesis_mod.DETECTOR, **THESIS_PARAMS[gait_name]),
-        50.0,
+        f_min, robot=robot,
     )  # fmt: skip
-    d["contact_est"] = estimated_contact(d, cfg.contact_f_min)
+    d["contact_est"] = estimated_contact(robot, d, cfg.contact_f_min)
     d["slip_events"] = slip_events(d)
     thesis = run_thesis(d, cfg, "log")
     base = run_baselines(d, gait_name)
     results = {
         "scenario": scenario,
+        "robot": robot.ref,
         "seed": args.seed,
+        "seconds": float(d["t"][-1] - d["t"][0] + (d["t"][1] - d["t"][0])),
         "thesis_params": THESIS_PARAMS[gait_name],
         "slip_samples_per_leg": d["slip_label"].sum(0).tolist(),
         "thesis": metrics(thesis["slip"], d),
@@ -490,7 +508,9 @@ def main(scenario: str, argv=None):
     est = estimator.DETECTOR
     configs = {
         "estimator (untuned)": (
-            runtime.make_config(est, core.make_params(est, **estimator.UNTUNED), 50.0),
+            runtime.make_config(
+                est, core.make_params(est, **estimator.UNTUNED), f_min, robot=robot
+            ),  # fmt: skip
             "χ² gate 7.82, SPEC §11 noises",
         )
     }
@@ -501,7 +521,7 @@ def main(scenario: str, argv=None):
     results["configs"] = {}
     for name, (c, where) in configs.items():
         # the runtime estimates contact with the config's own GRF threshold
-        contact = estimated_contact(d, c.contact_f_min)
+        contact = estimated_contact(robot, d, c.contact_f_min)
         others[name] = run_thesis(d, c, "config", contact)["slip"]
         results["configs"][name] = metrics(others[name], d) | {"config": where}
     # claim (b): baseline false rises near touchdown / lift-off, vs the thesis detector
@@ -519,7 +539,7 @@ def main(scenario: str, argv=None):
     results["diagnostics"] = signal_diagnostics(d, thesis, base, cfg)
     with open(out / "claims.json", "w") as f:
         json.dump(results, f, indent=2)
-    figures(d, thesis, base, cfg, out, scenario, others)
+    figures(robot, d, thesis, base, cfg, out, scenario, others)
     print(json.dumps(results, indent=1))
     return 0
 

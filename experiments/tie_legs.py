@@ -14,7 +14,7 @@ import argparse
 import json
 import pathlib
 
-from jaxslip.model.hyq import LEGS
+from jaxslip.schema import LEGS
 from jaxslip.tune import pipeline, tuner
 
 
