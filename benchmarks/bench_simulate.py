@@ -42,7 +42,7 @@ release the GIL), and only then timed, one at a time. Writes JSON to
 ``jaxslip_ref`` (``hlo_cost.unpack_ref``), timed beside the working tree and lowered
 at the working tree's matmul precision, so the two differ in code only. Bare steps
 use that precision too. Each package is called with its own signatures
-(``robot_args``): one with ``jaxslip_ref.robots`` (issue 19) gets its own ``Robot``
+(``robot_args``): one with ``jaxslip_ref.robots.robot`` (issue 19) gets its own ``Robot``
 first; an older one (HyQ only) is called without, and then only ``--robot hyq``
 can be compared.
 """
