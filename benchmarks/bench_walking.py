@@ -486,7 +486,7 @@ def main() -> None:
     robot = robots.load(args.robot)
     mx = simulate.make_model(robot)
     result = {
-        "robot": {"name": robot.name, "digest": robot.digest},
+        "robot": robot.ref,
         "date": time.strftime("%Y-%m-%d %H:%M %Z"),
         "versions": data.versions(),
         "device": data.device_info(),
