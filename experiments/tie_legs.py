@@ -18,12 +18,17 @@ from jaxslip.schema import LEGS
 from jaxslip.tune import pipeline, tuner
 
 
+def _round(x):
+    return None if x is None else round(x, 3)  # None: no event (e.g. a leg that never slipped)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("train")
     ap.add_argument("held_out")
-    ap.add_argument("--out", default="runs")
+    ap.add_argument("--out", default="runs", help="folder of the tuned configs (made if absent)")
     args = ap.parse_args()
+    pathlib.Path(args.out).mkdir(parents=True, exist_ok=True)
     for name, per_leg in (("tied", False), ("per_leg", True)):
         cfg = tuner.TunerConfig(steps=100, batch_rollouts=32, window_s=1.0, eval_every=10,
                                 patience=6, per_leg=per_leg)  # fmt: skip
@@ -32,8 +37,8 @@ def main():
         print(name, json.loads(out.read_text())["params"], flush=True)
         for g in (None, "crawl", "trot"):
             m = pipeline.evaluate_dataset(str(out), args.held_out, gait=g)
-            row = {k: round(m[k], 3) for k in ("f1", "event_recall", "false_alarms_per_min")}
-            legs = [round(m["per_leg"][leg]["f1"], 3) for leg in LEGS]
+            row = {k: _round(m[k]) for k in ("f1", "event_recall", "false_alarms_per_min")}
+            legs = [_round(m["per_leg"][leg]["f1"]) for leg in LEGS]
             print(name, g or "all", row, "per-leg F1", legs, flush=True)
 
 
