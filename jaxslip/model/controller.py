@@ -11,9 +11,10 @@ no moment about the line between them) the moments come first
 (``distribute_wrench``'s moment weight): the trunk stays level and the CoM
 sways over the support line instead. The legs' own gravity and Coriolis
 torques (``qfrc_bias``) are compensated, and so is the joints' viscous damping
-(the model's, a share ``joint_damping_ff`` of it: heavy-damped light legs such
-as Go1's otherwise lag their targets and land moving). Loaded stance legs are compliant
-(HyQ: joint Kp 30 / Kd 4), so that a foot that cannot take its force slides.
+(the model's, a share ``joint_damping_ff`` of it: the damped joints of a light
+robot such as Go1 otherwise lag their targets and the feet land moving). Loaded
+stance legs are compliant (HyQ: joint Kp 30 / Kd 4), so that a foot that cannot
+take its force slides.
 The controller sees the simulator's true state (a real robot has a state
 estimator); the slip detector sees only the noisy sensors.
 
@@ -186,7 +187,8 @@ def leg_inertia(
     The legs' diagonal blocks of the whole-body mass matrix:
     sum over links of m Jv^T Jv + Jw^T I_B Jw (link COM Jacobians in B, from
     the joint axes: Jv[:, j] = a_j x (c_k - p_j) and Jw[:, j] = a_j for the
-    joints j <= k that move link k).
+    joints j <= k that move link k), plus the joints' armature (the motors'
+    reflected inertia, MuJoCo's ``dof_armature``) on the diagonal.
 
     Args:
       robot: the robot (static).
@@ -209,6 +211,9 @@ def leg_inertia(
     mass = jnp.asarray(chain.mass, dtype)
     m_lin = jnp.einsum("lk,...lkia,...lkja->...lij", mass, jv, jv)
     m_rot = jnp.einsum("...lkia,...lkab,...lkjb->...lij", jw, inertia_b, jw)
+    if robot.joint_armature.any():  # the motors' reflected rotor inertia
+        m_rot = m_rot + jnp.asarray(np.apply_along_axis(np.diag, -1, robot.joint_armature
+                                                        .reshape(4, 3)), dtype)  # fmt: skip
     return m_lin + m_rot
 
 
@@ -460,9 +465,9 @@ def control(
     tau_ff = -jnp.einsum("lji,lj->li", kin.jac, f_b).reshape(12)
 
     tau = tau_pd + truth.bias_legs + tau_ff + tau_inertia
-    if robot.defaults.joint_damping_ff:  # cancel the joints' known viscous damping
-        damping = jnp.asarray(robot.defaults.joint_damping_ff * robot.joint_damping, tau.dtype)
-        tau = tau + damping * truth.qd
+    share = robot.defaults.joint_damping_ff
+    if share and robot.joint_damping.any():  # cancel the joints' known viscous damping
+        tau = tau + jnp.asarray(share * robot.joint_damping, tau.dtype) * truth.qd
     limit = jnp.asarray(robot.torque_limit_nm, tau.dtype)
     tau = jnp.clip(tau, -limit, limit)
     command = Command(

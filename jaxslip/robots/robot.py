@@ -117,7 +117,7 @@ class Defaults:
     foothold_filter_s: float  # low-pass of that velocity error [s]
     foothold_max_m: float  # bound of the foothold shift [m]
     com_z_b_m: float  # CoM height in B the force distribution's levers use [m]
-    joint_damping_ff: float  # share of the joints' viscous damping the controller cancels
+    joint_damping_ff: float  # share of the joints' damping and friction loss the controller cancels
     # gait planner
     stance_depth_m: float  # stance feet commanded this far below the ground [m]
     touchdown_speed_mps: float  # planned downward foot speed at touchdown [m/s]
@@ -199,7 +199,7 @@ FORMULA = {
     "fall_height": 0.658,  # / h
     "fall_angle": 0.5,  # rad
     "mu_assumed": 0.5,
-    "joint_damping_ff": 1.0,  # cancel the model's joint damping (a known, measured term)
+    "joint_damping_ff": 1.0,  # cancel the model's joint damping and friction (known, measured)
 }
 
 
@@ -333,6 +333,8 @@ class Robot:
       joint_lower, joint_upper: (12,) joint limits [rad].
       torque_limit_nm: (12,) motor torque limits [Nm].
       joint_damping: (12,) viscous joint damping of the model [Nm s/rad].
+      joint_frictionloss: (12,) the model's joint friction loss (dry friction) [Nm].
+      joint_armature: (12,) the joints' armature (reflected rotor inertia) [kg m^2].
       timestep_s: physics and control step [s].
       gravity_mps2: ||g|| [m/s^2].
       foot_radius_m: foot sphere radius [m].
@@ -366,6 +368,8 @@ class Robot:
     joint_upper: np.ndarray
     torque_limit_nm: np.ndarray
     joint_damping: np.ndarray
+    joint_frictionloss: np.ndarray
+    joint_armature: np.ndarray
     timestep_s: float
     gravity_mps2: float
     foot_radius_m: float
@@ -431,7 +435,7 @@ def _config_robot(text: str) -> Robot:
         name=obj["name"], digest=obj["digest"], joint_names=tuple(obj["joint_names"]),
         foot_sites=(), foot_geoms=(), trunk_body="", ground_geom="", q_nominal=nan12,
         joint_lower=nan12, joint_upper=nan12, torque_limit_nm=nan12, joint_damping=nan12,
-        timestep_s=math.nan,
+        joint_frictionloss=nan12, joint_armature=nan12, timestep_s=math.nan,
         gravity_mps2=float(obj["gravity_mps2"]), foot_radius_m=float(obj["foot_radius_m"]),
         mass_kg=float(np.sum(chain.mass)), com_nominal_b=_readonly(np.full(3, np.nan)),
         inertia_nominal_b=_readonly(np.full((3, 3), np.nan)), nominal_height_m=math.nan,
@@ -981,7 +985,8 @@ def build(spec: dict, source: str) -> Robot:
         "nominal_height_m": nominal_height,
         "gravity_mps2": gravity,
         "inertia_rp": 0.5 * (inertia[0, 0] + inertia[1, 1]),
-        "leg_inertia": _swing_leg_inertia(chain, q_nominal),
+        "leg_inertia": _swing_leg_inertia(chain, q_nominal)
+        + float(np.mean(model.dof_armature[list(dof_index)][1::3])),
         "com_z_b_m": float(com[2]),
         "front_feet_x_m": float(np.mean(feet_b[:2, 0])),
     }
@@ -1001,6 +1006,8 @@ def build(spec: dict, source: str) -> Robot:
         joint_upper=ro(joint_range[:, 1]),
         torque_limit_nm=ro(np.asarray(lim, np.float64)),
         joint_damping=ro(model.dof_damping[list(dof_index)].astype(np.float64)),
+        joint_frictionloss=ro(model.dof_frictionloss[list(dof_index)].astype(np.float64)),
+        joint_armature=ro(model.dof_armature[list(dof_index)].astype(np.float64)),
         timestep_s=float(model.opt.timestep),
         gravity_mps2=gravity,
         foot_radius_m=foot_radius,
@@ -1026,7 +1033,8 @@ def _swing_leg_inertia(chain: Chain, q_nominal: np.ndarray) -> float:
     """Mean over legs of the joint-space inertia about the hip flexion joint at the nominal pose.
 
     The trunk held fixed: sum over the links the flexion joint moves of
-    m |a × (c − p)|² + aᵀ I a (a the flexion axis, p its anchor, c the link's COM).
+    m |a × (c − p)|² + aᵀ I a (a the flexion axis, p its anchor, c the link's COM);
+    ``build`` adds the joint's armature.
     """
     out = []
     for leg in range(4):
