@@ -8,7 +8,7 @@ never-flagged ones it prints their duration and how much of them the torque-esti
 contact covers. Result 2026-12-15 (``runs/tuned48_tied.json`` on ``runs/heldout64``,
 before the early-detection rule): BENCHMARKS.md.
 
-  python experiments/missed_events.py CONFIG DATA
+  python experiments/missed_events.py CONFIG DATA [--gait crawl|trot]
 """
 
 import argparse
@@ -36,10 +36,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("config")
     ap.add_argument("data")
+    ap.add_argument("--gait", choices=dataset.GAITS, help="this gait's rollouts only")
     args = ap.parse_args()
     cfg = runtime.load_config(args.config)
     inputs = tuple(dict.fromkeys((*cfg.det.inputs, "imu_gyro_b")))
-    batch = dataset.load(args.data, inputs, "estimated", cfg.contact_f_min).batch
+    loaded = dataset.load(args.data, inputs, "estimated", cfg.contact_f_min)
+    batch = dataset.select_gait(loaded, args.gait).batch
     flags = np.asarray(evaluate.detector_flags(cfg.det, cfg.params, batch, "config"))
     label, alpha = np.asarray(batch.label), np.asarray(batch.log["contact"])
     dt = float(np.asarray(batch.t[1] - batch.t[0]))
