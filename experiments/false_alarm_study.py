@@ -366,6 +366,7 @@ def rmse(v_b, truth):
 
 
 def main():
+    global DEBOUNCE_S, THRESHOLDS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("config")
     ap.add_argument("tune")
@@ -374,7 +375,14 @@ def main():
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--max-rollouts", type=int, help="first N valid rollouts (smoke tests)")
     ap.add_argument("--tag", default="", help="suffix of the output file name")
+    ap.add_argument("--debounce", help="comma list of debounce values D [s] (default: "
+                    f"{','.join(map(str, DEBOUNCE_S))})")
+    ap.add_argument("--thresholds", help="comma list of θ_on values [m/s]")
     args = ap.parse_args()
+    if args.debounce:
+        DEBOUNCE_S = tuple(float(x) for x in args.debounce.split(","))
+    if args.thresholds:
+        THRESHOLDS = tuple(float(x) for x in args.thresholds.split(","))
     cfg = runtime.load_config(args.config)
     assert float(cfg.params.sigma_bias) == 0.0, "the prototype has no bias state"
     hyst = float(cfg.params.hysteresis)
