@@ -230,11 +230,11 @@ def load(path, f_min):
                           (*evaluate.TRUTH_KEYS, "stance_planned"))  # fmt: skip
     b = loaded.batch
     force = []
-    fn = jax.jit(contact_model.estimate_contact, static_argnames=("f_min",))
+    fn = jax.jit(contact_model.estimate_contact, static_argnames=("robot", "f_min"))
     for i in range(0, b.label.shape[0], 4):
         s = slice(i, i + 4)
-        f_b, _ = fn(b.log["q"][s], b.log["qd"][s], b.log["tau"][s], b.log["gravity_b"][s],
-                    f_min=float(f_min))  # fmt: skip
+        f_b, _ = fn(loaded.robot, b.log["q"][s], b.log["qd"][s], b.log["tau"][s],
+                    b.log["gravity_b"][s], f_min=float(f_min))  # fmt: skip
         force.append(np.linalg.norm(np.asarray(f_b, np.float64), axis=-1))
     force = np.concatenate(force)
     assert np.array_equal(force > f_min, b.log["contact"]), "contact estimate differs"

@@ -47,7 +47,7 @@ import numpy as np
 
 from jaxslip import data, rotations
 from jaxslip.detect import core, metrics, runtime
-from jaxslip.model.hyq import LEGS
+from jaxslip.schema import LEGS
 from jaxslip.tune import dataset, evaluate
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.tuner import to_float64
