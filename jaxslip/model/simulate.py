@@ -35,6 +35,7 @@ import numpy as np
 
 from jaxslip import schema, sharding
 from jaxslip.model import controller, gait, kinematics, labels, sensors, terrain
+from jaxslip.model import physics as phys
 from jaxslip.model._mjx import mjx
 from jaxslip.robots.robot import Robot
 
@@ -104,41 +105,33 @@ class Raw(NamedTuple):
 
 class _Ids(NamedTuple):
     foot_geoms: np.ndarray  # (4,) geom ids of the feet
-    contact_of_foot: np.ndarray  # (4,) index into data contacts for each foot
+    contact_of_foot: np.ndarray  # (4,) MJX (JAX implementation) contact slot of each foot
 
 
 @functools.cache
 def _ids(robot: Robot) -> _Ids:
     model = robot.mj_model()
     foot_geoms = np.array([model.geom(g).id for g in robot.foot_geoms])
-    # MJX's contact slots, in order; with only sphere-plane pairs there is one
-    # collision group and one slot per foot. tests/test_simulate.py checks this
-    # mapping against the geoms of the contacts after a real step.
-    from mujoco.mjx._src import collision_driver
-
-    groups = collision_driver._geom_groups(model)
-    geom_pairs = [pair[:2] for group in groups.values() for pair in group]
-    ground = model.geom(robot.ground_geom).id
-    contact_of_foot = []
-    for g in foot_geoms:
-        hits = [i for i, pair in enumerate(geom_pairs) if set(pair) == {g, ground}]
-        if len(hits) != 1:
-            raise RuntimeError(f"expected one foot-ground contact slot for geom {g}: {hits}")
-        contact_of_foot.append(hits[0])
-    return _Ids(foot_geoms=foot_geoms, contact_of_foot=np.asarray(contact_of_foot))
+    return _Ids(foot_geoms=foot_geoms, contact_of_foot=phys.mjx_contact_slots(robot))
 
 
-def make_model(robot: Robot, model: mujoco.MjModel | None = None) -> mjx.Model:
+def make_model(
+    robot: Robot, model: mujoco.MjModel | None = None, physics: str = phys.DEFAULT
+) -> mjx.Model:
     """The MJX model the rollouts step (the robot's MJCF unless ``model`` is given).
 
     MuJoCo's sensor stage is switched off (``mjDSBL_SENSOR``): the rollout
     reads the same quantities from the state instead (``imu_readings``), so
     MJX skips its sensor passes, among them the post-constraint RNE that the
     accelerometer needs. ``model`` itself is not changed.
+
+    ``physics`` picks the implementation (``jaxslip.model.physics``): ``"mjx"``
+    (MJX's JAX implementation) or ``"warp"`` (MuJoCo Warp; needs warp-lang,
+    runs a batch on one device). The rollout reads it back from the model.
     """
     model = copy.copy(robot.mj_model() if model is None else model)
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
-    return mjx.put_model(model)
+    return phys.put_model(model, physics)
 
 
 def _take(x: jax.Array, index: tuple[int, ...]) -> jax.Array:
@@ -214,8 +207,11 @@ def _nq(robot: Robot) -> int:
 
 
 @functools.cache
-def _standing_data(robot: Robot) -> mjx.Data:
-    """MJX data of the nominal standing pose at the origin, after C ``mj_forward``."""
+def _standing_data(robot: Robot, sizes: tuple[int, int] | None = None) -> mjx.Data:
+    """MJX data of the nominal standing pose at the origin, after C ``mj_forward``.
+
+    ``sizes``: ``physics.data_sizes`` (None: MJX's JAX implementation).
+    """
     model = robot.mj_model()
     data = mujoco.MjData(model)
     # concrete values even when first called inside a jit trace (the result is
@@ -223,10 +219,12 @@ def _standing_data(robot: Robot) -> mjx.Data:
     with jax.ensure_compile_time_eval():
         data.qpos[:] = np.asarray(initial_qpos(robot, jnp.zeros(2), jnp.float32(0.0)))
         mujoco.mj_forward(model, data)
-        return mjx.put_data(model, data)
+        return phys.put_data(model, data, sizes)
 
 
-def init(robot: Robot, mx: mjx.Model, params: RolloutParams, key: jax.Array) -> SimState:
+def init(
+    robot: Robot, mx: mjx.Model, params: RolloutParams, key: jax.Array, n_worlds: int = 1
+) -> SimState:
     """Start state of one rollout: standing still, feet on the ground.
 
     The data comes from C MuJoCo's ``mj_forward`` at the origin (no MJX
@@ -234,9 +232,12 @@ def init(robot: Robot, mx: mjx.Model, params: RolloutParams, key: jax.Array) -> 
     position and heading. Joint-space bias forces, the only derived quantity
     the first control step reads, do not depend on position or heading; all
     others are recomputed by the first ``mjx.step``.
+
+    ``n_worlds`` (static): how many rollouts one step call advances (the
+    ``vmap``'s batch on one device); MuJoCo Warp sizes its contact list, shared
+    by all of them, for that many (``physics.data_sizes``); MJX ignores it.
     """
-    del mx
-    data = _standing_data(robot)
+    data = _standing_data(robot, phys.data_sizes(robot, mx, n_worlds))
     data = data.replace(qpos=initial_qpos(robot, params.init_xy_w, params.init_yaw))
     return SimState(
         data=data,
@@ -312,10 +313,7 @@ def _step(
         new_data = mjx.step(mx.replace(geom_friction=friction), data.replace(ctrl=ctrl))
 
     # true normal force of each foot at t_k (from the solve of this step)
-    efc_adr = new_data._impl.contact.efc_address[ids.contact_of_foot]
-    normal = jnp.where(efc_adr >= 0, new_data._impl.efc_force[efc_adr], 0.0)
-    dist = new_data._impl.contact.dist[ids.contact_of_foot]
-    normal = jnp.where(dist <= 0.0, normal, 0.0)
+    normal = phys.foot_normal_forces(robot, new_data)
 
     key, key_noise = jax.random.split(state.key)
     raw = Raw(
@@ -472,10 +470,27 @@ def run_chunk_batch(
     )
 
 
+_CHUNK_STATIC = ("robot", "n_steps", "v_slip", "fields")
+# the same program, compiled with the options MuJoCo Warp wants on a GPU
+_run_chunk_batch_warp_gpu = jax.jit(
+    run_chunk_batch.__wrapped__,
+    static_argnames=_CHUNK_STATIC,
+    compiler_options=phys.WARP_GPU_COMPILER_OPTIONS,
+)
+
+
+def chunk_runner(mx: mjx.Model):
+    """``run_chunk_batch``, compiled with the options ``mx``'s physics wants here."""
+    if phys.compiler_options(mx):
+        return _run_chunk_batch_warp_gpu
+    return run_chunk_batch
+
+
 @functools.partial(jax.jit, static_argnames=("robot",))
 def init_batch(robot: Robot, mx: mjx.Model, params: RolloutParams, keys: jax.Array) -> SimState:
-    """``init`` vmapped over a leading rollout axis."""
-    return jax.vmap(init, in_axes=(None, None, 0, 0))(robot, mx, params, keys)
+    """``init`` vmapped over a leading rollout axis (all of it stepped at once)."""
+    n_worlds = int(keys.shape[0])
+    return jax.vmap(init, in_axes=(None, None, 0, 0, None))(robot, mx, params, keys, n_worlds)
 
 
 def simulate_batch(
@@ -510,7 +525,8 @@ def simulate_batch(
 
     Args:
       robot: the robot (static).
-      mx: MJX model (``make_model(robot)``).
+      mx: MJX model (``make_model(robot, physics=...)``; a MuJoCo Warp model
+        runs on one device only).
       params: RolloutParams with a leading batch axis B.
       keys: (B,) PRNG keys for the per-step sensor noise.
       n_steps: steps per rollout (``robot.timestep_s`` each).
@@ -518,7 +534,7 @@ def simulate_batch(
       v_slip: label threshold [m/s].
       on_chunk: optional callback ``on_chunk(steps_done)`` for progress.
       devices: device selection (``sharding.rollout_mesh``; default: all
-        local devices).
+        local devices; MuJoCo Warp: one, ``physics.rollout_devices``).
       fields: the ``Record`` fields to return (default: all of them).
 
     Returns:
@@ -526,7 +542,8 @@ def simulate_batch(
       (B,) (the rollout never fell or diverged) and ``t`` (n_steps,).
     """
     fields = _check_fields(fields)
-    mesh = sharding.rollout_mesh(devices)
+    mesh = sharding.rollout_mesh(phys.rollout_devices(phys.implementation_of(mx), devices))
+    run = chunk_runner(mx)
     n = int(keys.shape[0])
     params, keys = sharding.pad_rollouts((params, keys), sharding.padded_size(n, mesh))
     mx = sharding.replicate(mx, mesh)
@@ -552,7 +569,7 @@ def simulate_batch(
 
     pending = None
     for first in range(0, n_steps, chunk_steps):
-        state, rec, ok = run_chunk_batch(robot, mx, params, state, chunk_steps, v_slip, fields)
+        state, rec, ok = run(robot, mx, params, state, chunk_steps, v_slip, fields)
         state = sharding.shard_rollouts(state, mesh)
         # start this chunk's copy to the host now, queued before the next chunk's
         # kernels, so that collecting it later does not wait for that chunk
