@@ -47,11 +47,12 @@ def _build_parser() -> argparse.ArgumentParser:
     # simulate (issue 3): batched MJX rollouts -> dataset.
     p = sub.add_parser(
         "simulate",
-        help="simulate rollouts of a robot in MJX and write a dataset",
+        help="simulate rollouts of a robot in MJX (or MuJoCo Warp) and write a dataset",
         description="Simulates a robot (--robot; default HyQ) walking (crawl/trot) over ground "
         "with ice patches in "
-        "MuJoCo MJX and writes sensor logs and ground-truth slip labels to DIR "
-        "(manifest.json + chunk_*.npz). Rerun with the same arguments to resume.",
+        "MuJoCo MJX (--physics warp: MuJoCo Warp) and writes sensor logs and ground-truth "
+        "slip labels to DIR (manifest.json + chunk_*.npz). Rerun with the same arguments to "
+        "resume.",
     )
     p.add_argument("--scenario", required=True, choices=_scenario_names(), help="scenario")
     _add_robot(p)
@@ -71,6 +72,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--v-slip", type=_positive_float, default=0.05, help="slip threshold [m/s]")
     p.add_argument("--noise-scale", type=_nonneg_float, default=1.0, help="sensor noise multiplier")
     _add_record(p)
+    _add_physics(p)
     p.set_defaults(func=_cmd_simulate)
 
     # detect (issue 4): hard-threshold thesis detector on a robot log.
@@ -137,6 +139,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-data", metavar="DIR", help="--simulate: also write the dataset here")
     _add_robot(p, "--simulate: the robot (--data: the dataset's)")
     _add_record(p)
+    _add_physics(p, "--simulate: ")
     p.add_argument("--out", required=True, metavar="TUNED.json", help="config to write")
     p.add_argument("--report", metavar="DIR", help="also write report (figures, comparisons)")
     p.add_argument("--steps", type=_positive_int, default=200, help="maximum optimiser steps")
@@ -279,6 +282,27 @@ def _add_robot(p: argparse.ArgumentParser, what: str = "the robot") -> None:
     )
 
 
+def _add_physics(p: argparse.ArgumentParser, what: str = "") -> None:
+    # kept in sync with jaxslip.model.physics.IMPLEMENTATIONS (checked by a test)
+    p.add_argument(
+        "--physics",
+        choices=("mjx", "warp"),
+        default="mjx",
+        help=f"{what}the physics implementation: mjx (MJX's JAX implementation, default) or "
+        "warp (MuJoCo Warp; needs warp-lang: pip install jaxslip[warp]; one device)",
+    )
+
+
+def _check_physics(args: argparse.Namespace, devices: bool = True) -> None:
+    """Refuses a --physics this process cannot run (warp without warp-lang; with ``devices``,
+    warp on several devices) before any output starts."""
+    from jaxslip.model import physics
+
+    physics.check(args.physics)
+    if devices:
+        physics.rollout_devices(args.physics, args.devices)
+
+
 def _add_mismatch(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--allow-robot-mismatch",
@@ -410,6 +434,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.scenario]
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError("--out", None, f"{args.out} exists and is not a directory")
+    _check_physics(args)
     _check_devices(args)
     robot = robots.load(args.robot)
     total = args.rollouts * int(round(seconds / robot.timestep_s))
@@ -432,6 +457,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             devices=args.devices,
             record=args.record,
             robot=robot,
+            physics=args.physics,
         )
     c = manifest["counts"]
     print(
@@ -591,6 +617,9 @@ def _simulate_in_process(args: argparse.Namespace):
     from jaxslip.model import scenarios
 
     files.writable_file(args.out, "--out")
+    _check_physics(args, devices=False)
+    # MuJoCo Warp simulates on one device; --devices is then the tuner's alone
+    sim_devices = 1 if args.physics == "warp" else args.devices
     robot = robots.load(args.robot)
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
     total = args.rollouts * int(round(seconds / robot.timestep_s))
@@ -600,7 +629,8 @@ def _simulate_in_process(args: argparse.Namespace):
             args.simulate, args.rollouts, seconds, args.sim_seed,
             batch=min(args.sim_batch, args.rollouts),
             on_progress=lambda done, _total: bar.update(done - bar.n),
-            devices=args.devices, record=args.record, out_dir=args.save_data, robot=robot,
+            devices=sim_devices, record=args.record, out_dir=args.save_data, robot=robot,
+            physics=args.physics,
         )  # fmt: skip
 
 

@@ -133,9 +133,8 @@ class DatasetWriter:
         path = self.dir / MANIFEST
         if path.exists():
             old = _read_manifest(self.dir)
-            ident = lambda h: {k: h.get(k) for k in self.IDENTITY_KEYS}  # noqa: E731
-            if json.loads(json.dumps(ident(old), default=_json_default)) != json.loads(
-                json.dumps(ident(self.header), default=_json_default)
+            if json.loads(json.dumps(_identity(old), default=_json_default)) != json.loads(
+                json.dumps(_identity(self.header), default=_json_default)
             ):
                 raise InputError(
                     str(path),
@@ -202,6 +201,20 @@ class DatasetWriter:
         }
         write_json(self.dir / MANIFEST, manifest)
         return manifest
+
+
+def _identity(header: dict) -> dict:
+    """The fields of a manifest that identify its dataset (``DatasetWriter.IDENTITY_KEYS``).
+
+    A manifest written before the physics implementation was recorded
+    (``config.physics.implementation``, issue 24) is MJX's.
+    """
+    ident = {k: header.get(k) for k in DatasetWriter.IDENTITY_KEYS}
+    solver = (ident.get("config") or {}).get("physics")
+    if isinstance(solver, dict) and "implementation" not in solver:
+        config = {**ident["config"], "physics": {"implementation": "mjx", **solver}}
+        ident["config"] = config
+    return ident
 
 
 def _read_manifest(directory: pathlib.Path) -> dict:

@@ -31,6 +31,7 @@ import numpy as np
 from jaxslip import data, robots, sharding
 from jaxslip.errors import InputError
 from jaxslip.model import gait, labels, scenarios, simulate
+from jaxslip.model import physics as phys
 from jaxslip.robots.robot import Robot
 
 # What the default dataset keeps: everything a reader of the dataset uses.
@@ -106,11 +107,16 @@ def gait_names(params: simulate.RolloutParams) -> np.ndarray:
     return np.array([GAIT_NAMES[int(c)] for c in codes.reshape(-1)], "<U5")
 
 
-def solver_settings(robot: Robot, model=None) -> dict:
-    """The physics settings that shape the rollouts (part of a dataset's identity)."""
+def solver_settings(robot: Robot, model=None, implementation: str = phys.DEFAULT) -> dict:
+    """The physics settings that shape the rollouts (part of a dataset's identity).
+
+    ``implementation``: the physics implementation (``jaxslip.model.physics``:
+    ``"mjx"`` or ``"warp"``), so that a dataset is never resumed with the other.
+    """
     model = robot.mj_model() if model is None else model
     opt = model.opt
     return {
+        "implementation": implementation,
         "timestep_s": float(opt.timestep),
         "solver": int(opt.solver),
         "iterations": int(opt.iterations),
@@ -133,6 +139,7 @@ def header(
     noise_scale: float,
     fields: tuple[str, ...],
     mesh=None,
+    physics: str = phys.DEFAULT,
 ) -> dict:
     """The manifest fields that identify a simulated dataset, and its provenance.
 
@@ -148,7 +155,7 @@ def header(
         "chunk_steps": int(chunk_steps),
         "noise_scale": float(noise_scale),
         "timestep_s": robot.timestep_s,
-        "physics": solver_settings(robot),
+        "physics": solver_settings(robot, implementation=physics),
         "record": list(fields),
         "gait_defaults": {"stand_s": gait.STAND_S, "ramp_s": gait.RAMP_S},
     }
@@ -184,6 +191,7 @@ class _Plan:
     v_slip: float
     noise_scale: float
     fields: tuple[str, ...]
+    physics: str = phys.DEFAULT
 
     @property
     def n_steps(self) -> int:
@@ -210,7 +218,7 @@ def _simulate_chunks(
     repeats its first chunk (results dropped). ``on_steps(count, steps)``
     reports ``steps`` simulated for the ``count`` real rollouts of the group.
     """
-    mx = simulate.make_model(plan.robot)
+    mx = simulate.make_model(plan.robot, physics=plan.physics)
     n_dev = mesh.devices.size
     for g in range(0, len(todo), n_dev):
         group = todo[g : g + n_dev]
@@ -255,7 +263,7 @@ def _run(
     devices: sharding.Devices,
 ) -> tuple[dict, dict | None]:
     """Simulates (and writes, with ``out_dir``) a plan; returns (manifest, arrays or None)."""
-    mesh = sharding.rollout_mesh(devices)
+    mesh = sharding.rollout_mesh(phys.rollout_devices(plan.physics, devices))
     head = header(
         plan.robot,
         plan.scenario,
@@ -268,6 +276,7 @@ def _run(
         plan.noise_scale,
         plan.fields,
         mesh,
+        plan.physics,
     )
     writer = data.DatasetWriter(out_dir, head) if out_dir is not None else None
     total = plan.rollouts * plan.n_steps
@@ -352,7 +361,8 @@ def _read_chunk(writer: data.DatasetWriter, b: int) -> dict:
 
 
 def _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale,
-          record):  # fmt: skip
+          record, physics):  # fmt: skip
+    phys.check(physics)
     if scenario not in scenarios.SCENARIOS:
         raise InputError(
             "--scenario", None, f"unknown scenario {scenario!r}; one of {list(scenarios.SCENARIOS)}"
@@ -368,6 +378,7 @@ def _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, 
         v_slip=float(v_slip),
         noise_scale=float(noise_scale),
         fields=record_fields(record),
+        physics=physics,
     )
 
 
@@ -385,6 +396,7 @@ def generate_dataset(
     devices: sharding.Devices = None,
     record: str | Sequence[str] = "default",
     robot: Robot | str | None = None,
+    physics: str = phys.DEFAULT,
 ) -> dict:
     """Simulates a scenario and writes it as a dataset (``jaxslip.data``).
 
@@ -420,12 +432,16 @@ def generate_dataset(
         ``"all"`` or field names.
       robot: the robot (a ``Robot``, a shipped name or a spec path; default
         ``robots.DEFAULT``).
+      physics: the physics implementation (``jaxslip.model.physics``): ``"mjx"``
+        (default) or ``"warp"`` (MuJoCo Warp, needs warp-lang; one device). It
+        is part of the dataset's identity (the manifest's
+        ``config.physics.implementation``): a resume with the other is refused.
 
     Returns:
       The final manifest (dict).
     """
     plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
-                 noise_scale, record)  # fmt: skip
+                 noise_scale, record, physics)  # fmt: skip
     return _run(plan, out_dir, False, on_progress, devices)[0]
 
 
@@ -443,12 +459,13 @@ def simulate_scenario(
     record: str | Sequence[str] = "default",
     out_dir=None,
     robot: Robot | str | None = None,
+    physics: str = phys.DEFAULT,
 ) -> data.MemoryDataset:
     """Simulates a scenario into memory; the same arrays a dataset directory loads to.
 
     Same arguments and rollouts as ``generate_dataset`` (rollout i depends
-    only on (seed, i) and ``batch``); with ``out_dir`` the dataset is also
-    written there (and resumed from there).
+    only on (seed, i), ``batch`` and ``physics``); with ``out_dir`` the
+    dataset is also written there (and resumed from there).
 
     Returns:
       ``data.MemoryDataset``: its ``arrays`` equal ``data.load_rollouts`` of
@@ -457,7 +474,7 @@ def simulate_scenario(
       ``out_dir``).
     """
     plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
-                 noise_scale, record)  # fmt: skip
+                 noise_scale, record, physics)  # fmt: skip
     manifest, arrays = _run(plan, out_dir, True, on_progress, devices)
     name = (
         f"<{plan.robot.name} {scenario} simulated in memory: seed {plan.seed}, "
