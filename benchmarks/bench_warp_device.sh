@@ -1,0 +1,48 @@
+#!/bin/bash
+# Device stages for benchmarks/bench_warp.py (issue 24): the full rollout on MuJoCo Warp against
+# MJX, one H100. Run from the repo root as four back-to-back device calls (a warm machine keeps
+# /tmp between calls for its idle time, 30 s: prepare all four before the first):
+#
+#   run(carry=[".whl1"], command="bash benchmarks/bench_warp_device.sh 1")   # mujoco, mjx wheels
+#   run(carry=[".wp1"],  command="bash benchmarks/bench_warp_device.sh 2")   # warp-lang, part 1/3
+#   run(carry=[".wp2"],  command="bash benchmarks/bench_warp_device.sh 3")   # part 2/3
+#   run(carry=[".wp3"],  command="bash benchmarks/bench_warp_device.sh 4", timeout_s=600)
+#
+# .whl1: mujoco-3.17.0 (cp312), mujoco_mjx-3.17.0, trimesh-5.2.5 wheels; .wp1-.wp3: the three
+# parts (part_00..02) of warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl (149 MB does not
+# fit one call's 64 MiB carry). Stage 4 takes about 6-7 minutes with a cold cache; what it
+# wrote under $OUT comes back even when it is stopped (bench_warp.py saves after every stage).
+set -o pipefail
+stage=$1
+export PYTHONUNBUFFERED=1 PYTHONPATH=/tmp/site:$PWD JAXSLIP_CACHE_DIR=/tmp/jaxslip-cache
+WHEEL=/tmp/warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl
+SHA=c797f5f4aa9925f676e20dd28e5416fee794499f3f3c0a5b66f2d4dfc2de9e32
+ok_site() { [ -d /tmp/site/mujoco/mjx ] || { echo "FRESH MACHINE: /tmp/site missing (stage 1 lost)"; exit 5; }; }
+date -u
+case $stage in
+1)
+  nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+    --target /tmp/site .whl1/*.whl || exit 3
+  python3 -c "import jax, mujoco; from mujoco import mjx; print('ok', mujoco.__version__, jax.__version__, jax.devices())" || exit 4
+  ;;
+2) ok_site; mkdir -p /tmp/parts && cp .wp1/* /tmp/parts/ && ls -la /tmp/parts ;;
+3) ok_site; cp .wp2/* /tmp/parts/ && ls -la /tmp/parts ;;
+4)
+  ok_site; cp .wp3/* /tmp/parts/ || exit 6
+  cat /tmp/parts/part_* > $WHEEL
+  echo "$SHA  $WHEEL" | sha256sum -c || exit 6
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
+    --target /tmp/site $WHEEL || exit 7
+  python3 -c "import warp as wp; wp.init(); print('warp', wp.config.version, wp.get_cuda_device_count())" || exit 8
+  # Warp allocates beside JAX's pool (bench_physics.py ran with 0.5)
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=0.55
+  timeout 470 python3 benchmarks/bench_warp.py --physics warp mjx \
+    --batches 1024 4096 8192 16384 65536 --chunk 200 --repeats 2 --bare 8192 --repro 1024 \
+    --study 4096 --study-seconds 10 --budget-s 380 \
+    --out $OUT/bench_warp.json --study-out $OUT/study.npz 2>&1 | grep -v "^Module " | tee $OUT/log.txt
+  [ -f $OUT/study.npz ] && python3 benchmarks/solver_labels.py $OUT/study.npz --ref mjx \
+    --out $OUT/labels.json 2>&1 | tee -a $OUT/log.txt
+  ;;
+*) echo "stage 1..4"; exit 2 ;;
+esac
