@@ -262,12 +262,15 @@ def compare_study(per, is_trot, ref, tol, valid_pp) -> dict:
     for name, s in per.items():
         entry = {"pass": True}
         for gait, sel in (("crawl", ~is_trot), ("trot", is_trot)):
+            if not sel.any():
+                entry[gait] = {"rollouts": 0}
+                continue
 
             def stats(x, sel=sel):
                 v = sel & x["valid"]
                 frac = x["slip_samples"][v].sum(0) / np.maximum(x["contact_samples"][v].sum(0), 1)
                 ev = x["events"][v].sum(0) / max(int(v.sum()), 1)
-                return frac, ev, float(x["valid"][sel].mean()) if sel.any() else float("nan")
+                return frac, ev, float(x["valid"][sel].mean())
 
             frac, ev, val = stats(s)
             rfrac, rev, rval = stats(per[ref])
@@ -417,6 +420,8 @@ def main(argv=None):
                 print(f"study {name} vs {ref}: {'PASS' if e['pass'] else 'FAIL'}", flush=True)
                 for gait in ("crawl", "trot"):
                     g = e[gait]
+                    if not g["rollouts"]:
+                        continue
                     print(f"  {gait}: valid {g['valid_fraction']:.4f} (ref "
                           f"{g['valid_fraction_ref']:.4f}) slip% "
                           + " ".join(f"{100 * x:.3f}" for x in g["slip_fraction_of_contact"])
