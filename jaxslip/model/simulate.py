@@ -3,7 +3,10 @@
 One rollout is ``lax.scan`` over ``step``, the closed loop: the planner gives
 desired feet, the controller computes torques from the true state, each foot
 geom's friction is set from the patch map under it, and ``mjx.step``
-advances the physics by 1 ms. The step keeps only raw quantities (``Raw``:
+advances the physics by 1 ms — in MJX's JAX implementation or in MuJoCo Warp,
+whichever the model was made with (``make_model(robot, physics=...)``;
+``jaxslip.model.physics`` holds what differs between the two, the rest of the
+step is the same code). The step keeps only raw quantities (``Raw``:
 true state, sensor readings, commands, contact forces, the noise key); what
 the closed loop does not need — sensor noise, kinematics of the measured
 joints, contact-point velocities, labels — is computed from them after the
