@@ -294,8 +294,10 @@ def _add_physics(p: argparse.ArgumentParser, what: str = "") -> None:
 
 
 def _check_physics(args: argparse.Namespace, devices: bool = True) -> None:
-    """Refuses a --physics this process cannot run (warp without warp-lang; with ``devices``,
-    warp on several devices) before any output starts."""
+    """Refuses a --physics this process cannot run, before any output starts.
+
+    That is warp without warp-lang, and (with ``devices``) warp on several devices.
+    """
     from jaxslip.model import physics
 
     physics.check(args.physics)
