@@ -22,9 +22,11 @@ for each implementation in ``--physics`` (default: warp mjx):
    ``--study-out`` (npz, the format of ``solver_labels.py``: ``python
    benchmarks/solver_labels.py STUDY.npz --ref mjx`` adds paired bootstrap intervals).
 
-Every program is compiled first (lowered in this thread, compiled in threads), then timed one
-at a time. The JSON (``--out``) is rewritten after every stage, so a run stopped at its time
-limit keeps what it finished; ``--budget-s`` skips the stages that would start after it.
+Every program is compiled first (lowered in this thread, each compiled in a thread as soon as
+it is lowered; Warp's first call, which loads its kernels, overlaps the remaining compiles),
+then timed one at a time. The JSON (``--out``) is rewritten after every stage, so a run stopped
+at its time limit keeps what it finished; ``--budget-s`` skips the stages that would start
+after it.
 
 GPU (one H100, about 5-7 minutes with a cold cache; warp-lang and mujoco 3.17 installed):
 
@@ -347,29 +349,64 @@ def main(argv=None):
             return True
         return False
 
-    # lower everything here (tracing registers Warp's FFI targets), compile in threads
-    jobs = {}
-    for name in args.physics:
-        for b in args.batches:
-            jobs[("full", name, b)] = Full(robot, name, b, args.chunk, fields)
-        if args.study:
-            jobs[("study", name, args.study)] = Full(
-                robot, name, args.study, args.study_chunk, STUDY_FIELDS, seed=1,
-                seconds=args.study_seconds,
-            )  # fmt: skip
+    # lower here, one program after another (tracing registers Warp's FFI targets); each is
+    # compiled in a thread as soon as it is lowered
+    import jax
+
     t0 = time.perf_counter()
-    with concurrent.futures.ThreadPoolExecutor(args.workers) as pool:
-        for job in pool.map(lambda j: j.compile(), jobs.values()):
-            print(
-                f"compiled {job.physics} {job.batch}: {job.result['compile_s']:.1f} s", flush=True
-            )
+    jobs, futures, failed = {}, {}, {}
+    pool = concurrent.futures.ThreadPoolExecutor(args.workers)
+    for name in args.physics:
+        specs = [
+            (("full", name, b), (b, args.chunk, fields, 0, 10.0)) for b in sorted(args.batches)
+        ]
+        if args.study:
+            study_spec = (args.study, args.study_chunk, STUDY_FIELDS, 1, args.study_seconds)
+            specs.append((("study", name, args.study), study_spec))
+        for key, spec in specs:
+            try:
+                jobs[key] = Full(robot, name, *spec)
+                futures[key] = pool.submit(jobs[key].compile)
+            except Exception as e:  # noqa: BLE001
+                traceback.print_exc()
+                failed[key] = repr(e)
+    result["lower_wall_s"] = time.perf_counter() - t0
+    # Warp loads (on a fresh machine: compiles) its kernels at its first call: make that call
+    # while the other programs compile
+    warp_keys = sorted((k for k in futures if k[:2] == ("full", "warp")), key=lambda k: k[2])
+    if warp_keys:
+        k = warp_keys[0]
+        try:
+            futures[k].result()
+            t1 = time.perf_counter()
+            jax.block_until_ready(jobs[k](jobs[k].state0))
+            result["warp_first_call_s"] = time.perf_counter() - t1
+            print(f"Warp's first call ({k[2]} worlds): {result['warp_first_call_s']:.1f} s",
+                  flush=True)  # fmt: skip
+        except Exception as e:  # noqa: BLE001
+            traceback.print_exc()
+            result["warp_first_call_error"] = repr(e)
+    for key, f in futures.items():
+        try:
+            job = f.result()
+            print(f"compiled {key[0]} {key[1]} {key[2]}: {job.result['compile_s']:.1f} s",
+                  flush=True)  # fmt: skip
+        except Exception as e:  # noqa: BLE001
+            traceback.print_exc()
+            failed[key] = repr(e)
+    pool.shutdown()
+    for key, why in failed.items():
+        jobs.pop(key, None)
+        result["throughput" if key[0] == "full" else "skipped"].append(
+            {"physics": key[1], "batch": key[2], "stage": key[0], "error": why}
+        )
     result["compile_wall_s"] = time.perf_counter() - t0
     save()
 
     # 1. throughput, each implementation from its smallest batch
     for name in args.physics:
         for b in sorted(args.batches):
-            if over(f"throughput {name} {b}"):
+            if ("full", name, b) not in jobs or over(f"throughput {name} {b}"):
                 continue
             try:
                 r = throughput(jobs[("full", name, b)], args.repeats)
@@ -397,7 +434,7 @@ def main(argv=None):
         per = {}
         n_chunks = int(round(args.study_seconds / robot.timestep_s / args.study_chunk))
         for name in args.physics:
-            if over(f"study {name}"):
+            if ("study", name, args.study) not in jobs or over(f"study {name}"):
                 continue
             per[name] = study(jobs[("study", name, args.study)], n_chunks)
             st = per[name]
