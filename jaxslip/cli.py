@@ -73,6 +73,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-scale", type=_nonneg_float, default=1.0, help="sensor noise multiplier")
     _add_record(p)
     _add_physics(p)
+    _add_randomize(p)
     p.set_defaults(func=_cmd_simulate)
 
     # detect (issue 4): hard-threshold thesis detector on a robot log.
@@ -142,6 +143,7 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_robot(p, "--simulate: the robot (--data: the dataset's)")
     _add_record(p)
     _add_physics(p, "--simulate: ")
+    _add_randomize(p, "--simulate: ")
     p.add_argument("--out", required=True, metavar="TUNED.json", help="config to write")
     p.add_argument("--report", metavar="DIR", help="also write report (figures, comparisons)")
     p.add_argument("--steps", type=_positive_int, default=200, help="maximum optimiser steps")
@@ -298,6 +300,37 @@ def _add_physics(p: argparse.ArgumentParser, what: str = "") -> None:
     )
 
 
+def _add_randomize(p: argparse.ArgumentParser, what: str = "") -> None:
+    from jaxslip.model import randomize
+
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.epilog = (p.epilog or "") + "sim-to-real factors (--randomize, --shift; SPEC §14):\n" + (
+        "\n".join("  " + line for line in randomize.describe().splitlines())
+    )
+    p.add_argument(
+        "--randomize",
+        metavar="GROUPS|NAME=LOW:HIGH,...",
+        default=None,
+        help=f"{what}draw sim-to-real factors per rollout: groups "
+        f"{', '.join(g for g in randomize.GROUPS if g != 'timing')} or all (their default "
+        "ranges, listed below), or NAME=LOW:HIGH items (default: none, the nominal robot)",
+    )
+    p.add_argument(
+        "--shift",
+        metavar="NAME=VALUE",
+        action="append",
+        default=[],
+        help=f"{what}fix a factor for every rollout (a test condition; repeatable), "
+        "e.g. --shift mass_scale=1.15 --shift log_rate_hz=500",
+    )
+
+
+def _randomization(args: argparse.Namespace):
+    from jaxslip.model import randomize
+
+    return randomize.parse(args.randomize, tuple(args.shift))
+
+
 def _check_physics(args: argparse.Namespace, devices: bool = True) -> None:
     """Refuses a --physics this process cannot run, before any output starts.
 
@@ -443,6 +476,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError("--out", None, f"{args.out} exists and is not a directory")
     _check_physics(args)
     _check_devices(args)
+    randomization = _randomization(args)
     robot = robots.load(args.robot)
     total = args.rollouts * int(round(seconds / robot.timestep_s))
     desc = f"simulate {robot.name} {args.scenario}"
@@ -465,6 +499,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             record=args.record,
             robot=robot,
             physics=args.physics,
+            randomization=randomization,
         )
     c = manifest["counts"]
     print(
@@ -626,6 +661,7 @@ def _simulate_in_process(args: argparse.Namespace):
 
     files.writable_file(args.out, "--out")
     _check_physics(args, devices=False)
+    randomization = _randomization(args)
     # MuJoCo Warp simulates on one device; --devices is then the tuner's alone
     sim_devices = 1 if args.physics == "warp" else args.devices
     robot = robots.load(args.robot)
@@ -638,7 +674,7 @@ def _simulate_in_process(args: argparse.Namespace):
             batch=min(args.sim_batch, args.rollouts),
             on_progress=lambda done, _total: bar.update(done - bar.n),
             devices=sim_devices, record=args.record, out_dir=args.save_data, robot=robot,
-            physics=args.physics,
+            physics=args.physics, randomization=randomization,
         )  # fmt: skip
 
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from jaxslip import data, robots, sharding
 from jaxslip.errors import InputError
-from jaxslip.model import gait, labels, scenarios, simulate
+from jaxslip.model import gait, labels, randomize, scenarios, sensors, simulate
 from jaxslip.model import physics as phys
 from jaxslip.robots.robot import Robot
 
@@ -140,8 +140,12 @@ def header(
     fields: tuple[str, ...],
     mesh=None,
     physics: str = phys.DEFAULT,
+    randomization: randomize.Randomization = randomize.NOMINAL,
 ) -> dict:
     """The manifest fields that identify a simulated dataset, and its provenance.
+
+    ``randomization`` (when any factor is active) is part of the identity as
+    ``config.randomization`` (ranges and fixed values, SPEC §14).
 
     ``robot`` is the runtime part of the robot (``Robot.to_config``: name, digest,
     joint names, kinematic chain), so that every later stage — contact from
@@ -161,6 +165,8 @@ def header(
     }
     if scenario == "random":
         config["random_ranges"] = dataclasses.asdict(scenarios.RandomRanges.for_robot(robot))
+    if randomization:
+        config["randomization"] = randomization.to_json()
     return {
         "robot": robot.to_config(),
         "scenario": scenario,
@@ -192,6 +198,7 @@ class _Plan:
     noise_scale: float
     fields: tuple[str, ...]
     physics: str = phys.DEFAULT
+    randomization: randomize.Randomization = randomize.NOMINAL
 
     @property
     def n_steps(self) -> int:
@@ -227,10 +234,11 @@ def _simulate_chunks(
         # params and keys chunk by chunk, exactly as on one device
         per_chunk = [
             scenarios.rollout_params(
-                plan.robot, plan.scenario, plan.seed, i, plan.seconds, plan.noise_scale
+                plan.robot, plan.scenario, plan.seed, i, plan.seconds, plan.noise_scale,
+                randomization=plan.randomization,
             )
             for i, _ in padded
-        ]
+        ]  # fmt: skip
         params = jax.tree.map(lambda *x: jnp.concatenate(x), *per_chunk)
         keys = jnp.concatenate([scenarios.sim_keys(plan.seed, i) for i, _ in padded])
         count = sum(c for _, c in chunks)
@@ -251,8 +259,32 @@ def _simulate_chunks(
             arrays = {k: (v if k == "t" else v[rows]) for k, v in out.items()}
             arrays["rollout_index"] = idx[:c].astype(np.int64)
             arrays["gait"] = gait_names(per_chunk[j])[:c]
+            if plan.randomization:
+                arrays = _log_factors(plan, arrays, per_chunk[j].factors, c)
             yield b, arrays
         del out
+
+
+def _log_factors(plan: _Plan, arrays: dict, factors: dict, count: int) -> dict:
+    """A chunk's arrays with its factors recorded and the host-side ones applied.
+
+    Per rollout: ``factor_<name>`` (N,) (directions ``factor_<name>_dir``), the
+    IMU's delay and bias random walks (``sensors.imu_degrade``); per dataset:
+    the log's clock (``sensors.log_clock``: rate, jitter, dropped samples),
+    which keeps a subset of the time rows and stamps them.
+    """
+    factors = {k: np.asarray(v)[:count] for k, v in factors.items()}
+    arrays = sensors.imu_degrade(arrays, factors, plan.robot.timestep_s, plan.seed)
+    arrays.update(randomize.host_factors(factors))
+    rand = plan.randomization
+    clock = [rand.dataset_value(n) for n in ("log_rate_hz", "timestamp_jitter_s", "drop_rate")]
+    if any(clock):
+        rows, t = sensors.log_clock(arrays["t"], *clock, plan.seed)
+        skip = set(PER_ROLLOUT_KEYS) | {"t"} | {k for k in arrays if k.startswith("factor_")}
+        arrays = {k: v if k in skip else np.ascontiguousarray(v[:, rows])
+                  for k, v in arrays.items()}  # fmt: skip
+        arrays["t"] = t
+    return arrays
 
 
 def _run(
@@ -277,6 +309,7 @@ def _run(
         plan.fields,
         mesh,
         plan.physics,
+        plan.randomization,
     )
     writer = data.DatasetWriter(out_dir, head) if out_dir is not None else None
     total = plan.rollouts * plan.n_steps
@@ -361,7 +394,7 @@ def _read_chunk(writer: data.DatasetWriter, b: int) -> dict:
 
 
 def _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale,
-          record, physics):  # fmt: skip
+          record, physics, randomization):  # fmt: skip
     phys.check(physics)
     if scenario not in scenarios.SCENARIOS:
         raise InputError(
@@ -379,6 +412,7 @@ def _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, 
         noise_scale=float(noise_scale),
         fields=record_fields(record),
         physics=physics,
+        randomization=randomize.NOMINAL if randomization is None else randomization,
     )
 
 
@@ -397,6 +431,7 @@ def generate_dataset(
     record: str | Sequence[str] = "default",
     robot: Robot | str | None = None,
     physics: str = phys.DEFAULT,
+    randomization: randomize.Randomization | None = None,
 ) -> dict:
     """Simulates a scenario and writes it as a dataset (``jaxslip.data``).
 
@@ -436,12 +471,15 @@ def generate_dataset(
         (default) or ``"warp"`` (MuJoCo Warp, needs warp-lang; one device). It
         is part of the dataset's identity (the manifest's
         ``config.physics.implementation``): a resume with the other is refused.
+      randomization: the sim-to-real factors (``randomize.parse`` of
+        ``--randomize`` / ``--shift``; SPEC §14); None: none. Each rollout's
+        values are recorded as ``factor_<name>`` arrays.
 
     Returns:
       The final manifest (dict).
     """
     plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
-                 noise_scale, record, physics)  # fmt: skip
+                 noise_scale, record, physics, randomization)  # fmt: skip
     return _run(plan, out_dir, False, on_progress, devices)[0]
 
 
@@ -460,6 +498,7 @@ def simulate_scenario(
     out_dir=None,
     robot: Robot | str | None = None,
     physics: str = phys.DEFAULT,
+    randomization: randomize.Randomization | None = None,
 ) -> data.MemoryDataset:
     """Simulates a scenario into memory; the same arrays a dataset directory loads to.
 
@@ -474,7 +513,7 @@ def simulate_scenario(
       ``out_dir``).
     """
     plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
-                 noise_scale, record, physics)  # fmt: skip
+                 noise_scale, record, physics, randomization)  # fmt: skip
     manifest, arrays = _run(plan, out_dir, True, on_progress, devices)
     name = (
         f"<{plan.robot.name} {scenario} simulated in memory: seed {plan.seed}, "

@@ -311,6 +311,7 @@ def control(
     ref: gait.GaitRef,
     base_height_des_m: jax.Array,
     kin: kinematics.LegKinematics | None = None,
+    gravity_w: jax.Array | None = None,
 ) -> tuple[ControllerState, Command]:
     """One control step: torques for the planner's reference.
 
@@ -323,6 +324,8 @@ def control(
       base_height_des_m: desired trunk height above the ground [m].
       kin: ``kinematics.leg_kinematics(robot, truth.q)`` if the caller has it
         (``simulate.step`` shares it with the labels); computed otherwise.
+      gravity_w: (3,) gravity in W where it is not -g e_z (a slope,
+        ``randomize.slope_gravity_w``): the trunk force then cancels -m g_w.
 
     Returns:
       (new controller state, command).
@@ -426,9 +429,7 @@ def control(
     # (finite difference of the planned joint velocities; bounded so that a
     # phase jump cannot kick the leg)
     qdd_plan = jnp.clip((qd_plan - state.qd_plan) / robot.timestep_s, -QDD_MAX, QDD_MAX)
-    tau_inertia = jnp.einsum(
-        "lij,lj->li", leg_inertia(robot, truth.q, kin), qdd_plan.reshape(4, 3)
-    )
+    tau_inertia = jnp.einsum("lij,lj->li", leg_inertia(robot, truth.q, kin), qdd_plan.reshape(4, 3))
     free = swing & ~truth.contact
     tau_inertia = jnp.where(free[:, None], tau_inertia, 0.0).reshape(12)
 
@@ -448,6 +449,8 @@ def control(
             - params.kd_height * truth.base_vel_w[2],
         ]
     )
+    if gravity_w is not None:  # a slope: cancel the whole weight, -m g_w, not m g e_z only
+        force = force + params.mass_kg * (-gravity_w - jnp.array([0.0, 0.0, gravity]))
     omega_des_w = jnp.array([0.0, 0.0, ref.yaw_rate_des])
     moment = -params.kp_attitude * att_err_w - params.kd_angvel * (omega_w - omega_des_w)
     lever_w = (feet_b - params.com_b[None, :]) @ rot.T

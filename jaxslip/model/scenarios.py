@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip.model import controller, gait, sensors, simulate, terrain
+from jaxslip.model import controller, gait, randomize, sensors, simulate, terrain
 from jaxslip.robots.robot import Robot
 
 ICE_MU = 0.08
@@ -245,6 +245,7 @@ def rollout_params(
     seconds: float | None = None,
     noise_scale: float = 1.0,
     ranges: RandomRanges | None = None,
+    randomization: randomize.Randomization = randomize.NOMINAL,
 ) -> simulate.RolloutParams:
     """Batched ``RolloutParams`` for rollouts ``indices`` of a scenario.
 
@@ -258,6 +259,8 @@ def rollout_params(
       noise_scale: multiplies the sensor noise levels (presets: the defaults;
         ``random``: the per-rollout draws, so 1 is the training distribution).
       ranges: ``random`` only: the distribution (default ``RandomRanges.for_robot``).
+      randomization: the sim-to-real factors drawn per rollout
+        (``randomize.draw``; any scenario); the nominal default adds none.
 
     Returns:
       RolloutParams with a leading axis of size B.
@@ -288,6 +291,10 @@ def rollout_params(
         )(keys)
         yaw0 = jnp.zeros(n, jnp.float32)
         xy0 = jnp.zeros((n, 2), jnp.float32)
+    factors = {}
+    if randomization:
+        factors = jax.vmap(lambda kk: randomize.draw(randomization, kk))(keys)
+        noise = jax.vmap(randomize.bias_noise)(noise, factors)
     return simulate.RolloutParams(
         gait=g,
         ctrl=bcast(ctrl),
@@ -295,6 +302,7 @@ def rollout_params(
         noise=noise,
         init_xy_w=xy0,
         init_yaw=yaw0.astype(jnp.float32),
+        factors=factors,
     )
 
 

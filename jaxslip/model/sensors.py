@@ -115,3 +115,101 @@ def measure(
         imu_acc_b=acc_b + noise.acc_bias + noise.acc_std * n(4, (3,)),
         gravity_b=grav / jnp.linalg.norm(grav),
     )
+
+
+# ------------------------------------------------------ the log's sensors and clock
+#
+# What happens to a log between the sensors and the file, applied on the host to
+# a chunk of simulated rollouts (numpy; ``jaxslip.generate``), for the factors of
+# ``jaxslip.model.randomize`` that are active: the IMU's delay behind the
+# encoders and its bias random walks (per rollout, from the rollout's factors and
+# a generator seeded by (seed, rollout index)), then the log's rate, timestamp
+# jitter and dropped samples (per dataset: every rollout of a dataset shares its
+# time axis, so one draw from the dataset seed).
+
+#: Keys the IMU delay shifts: the IMU readings and the attitude estimate derived from them.
+IMU_LOG_KEYS = ("imu_gyro_b", "imu_acc_b", "gravity_b")
+
+
+def _rng(seed: int, *tags: int):
+    import numpy as np
+
+    return np.random.default_rng([int(seed), *map(int, tags)])
+
+
+def delay_samples(series, steps: int):
+    """``series`` (T, ...) delayed by ``steps`` samples: x'_k = x_{k - steps}, held at the start."""
+    import numpy as np
+
+    if steps <= 0:
+        return series
+    steps = min(steps, series.shape[0])
+    return np.concatenate([np.repeat(series[:1], steps, axis=0), series[:-steps]], axis=0)
+
+
+def imu_degrade(arrays: dict, factors: dict, dt: float, seed: int) -> dict:
+    """The IMU's delay and bias random walks, per rollout (host, numpy, in place).
+
+    Args:
+      arrays: a chunk's (N, T, ...) arrays, with ``rollout_index`` (N,).
+      factors: (N,) host arrays of the active per-rollout factors
+        (``randomize.draw``): ``imu_delay_s``, ``acc_bias_walk``, ``gyro_bias_walk``.
+      dt: the simulation's sample interval [s].
+      seed: the dataset seed (the random walks' generator: (seed, rollout, 7)).
+
+    Returns:
+      ``arrays``.
+    """
+    import numpy as np
+
+    n = arrays["rollout_index"].shape[0]
+    if "imu_delay_s" in factors:
+        for i in range(n):
+            steps = int(round(float(factors["imu_delay_s"][i]) / dt))
+            for key in IMU_LOG_KEYS:
+                if key in arrays:
+                    arrays[key][i] = delay_samples(arrays[key][i], steps)
+    for key, factor in (("imu_acc_b", "acc_bias_walk"), ("imu_gyro_b", "gyro_bias_walk")):
+        if factor not in factors or key not in arrays:
+            continue
+        t_len = arrays[key].shape[1]
+        for i in range(n):
+            rng = _rng(seed, int(arrays["rollout_index"][i]), 7, key == "imu_gyro_b")
+            steps = rng.normal(0.0, 1.0, (t_len, 3)) * float(factors[factor][i]) * np.sqrt(dt)
+            arrays[key][i] += np.cumsum(steps, axis=0).astype(arrays[key].dtype)
+    return arrays
+
+
+def log_clock(t_sim, rate_hz: float, jitter_s: float, drop_rate: float, seed: int):
+    """The rows a log keeps of the simulated samples, and their time stamps (per dataset).
+
+    Args:
+      t_sim: (T,) the simulation's sample times [s].
+      rate_hz: the log's rate (0: the simulation's).
+      jitter_s: standard deviation of each stamp's error [s] (kept strictly increasing).
+      drop_rate: share of the kept samples then dropped (never the first two).
+      seed: the dataset seed (generator (seed, 11)).
+
+    Returns:
+      (rows (T',) int indices into the simulation's samples, t (T',) float64 stamps).
+    """
+    import numpy as np
+
+    dt = float(t_sim[1] - t_sim[0])
+    rows = np.arange(len(t_sim))
+    if rate_hz > 0:
+        step = 1.0 / rate_hz
+        rows = np.unique(np.round(np.arange(0.0, t_sim[-1] + 0.5 * dt, step) / dt).astype(int))
+        rows = rows[rows < len(t_sim)]
+    rng = _rng(seed, 11)
+    if drop_rate > 0:
+        keep = rng.random(len(rows)) >= drop_rate
+        keep[:2] = True
+        rows = rows[keep]
+    t = np.asarray(t_sim, np.float64)[rows]
+    if jitter_s > 0:
+        t = t + rng.normal(0.0, jitter_s, len(t))
+        gap = 0.1 * dt  # stamps stay strictly increasing
+        for k in range(1, len(t)):
+            t[k] = max(t[k], t[k - 1] + gap)
+    return rows, t

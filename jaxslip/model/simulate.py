@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from jaxslip import schema, sharding
-from jaxslip.model import controller, gait, kinematics, labels, sensors, terrain
+from jaxslip.model import controller, gait, kinematics, labels, randomize, sensors, terrain
 from jaxslip.model import physics as phys
 from jaxslip.model._mjx import mjx
 from jaxslip.robots.robot import Robot
@@ -60,6 +60,9 @@ class RolloutParams(NamedTuple):
     noise: sensors.SensorNoise
     init_xy_w: jax.Array  # (2,) trunk start position in W [m]
     init_yaw: jax.Array  # () trunk heading at start [rad]
+    # the rollout's sim-to-real factors (``randomize.draw``; {}: the nominal robot,
+    # sensors and ground: none of them is in the compiled program)
+    factors: dict = {}
 
 
 class SimState(NamedTuple):
@@ -70,6 +73,8 @@ class SimState(NamedTuple):
     key: jax.Array
     step: jax.Array  # () int32
     contact: jax.Array  # (4,) bool, true foot contacts found by the last step
+    # {"tau_lag": (12,)} the torque lag's state when ``torque_lag_s`` is active; else {}
+    actuators: dict = {}
 
 
 #: Everything a rollout can record, in record order (names, shapes, frames and
@@ -109,13 +114,35 @@ class Raw(NamedTuple):
 class _Ids(NamedTuple):
     foot_geoms: np.ndarray  # (4,) geom ids of the feet
     contact_of_foot: np.ndarray  # (4,) MJX (JAX implementation) contact slot of each foot
+    # for ``randomize.model_fields``:
+    trunk: int  # body id of the trunk
+    links: np.ndarray  # body ids below the trunk (the legs)
+    feet: np.ndarray  # = foot_geoms
+    dofs: np.ndarray  # dof ids of the 12 leg joints, jaxslip order
 
 
 @functools.cache
 def _ids(robot: Robot) -> _Ids:
     model = robot.mj_model()
     foot_geoms = np.array([model.geom(g).id for g in robot.foot_geoms])
-    return _Ids(foot_geoms=foot_geoms, contact_of_foot=phys.mjx_contact_slots(robot))
+    trunk = model.body(robot.trunk_body).id
+
+    def below_trunk(b):
+        while b > 0:
+            b = int(model.body_parentid[b])
+            if b == trunk:
+                return True
+        return False
+
+    links = np.array([b for b in range(model.nbody) if below_trunk(b)], np.int64)
+    return _Ids(
+        foot_geoms=foot_geoms,
+        contact_of_foot=phys.mjx_contact_slots(robot),
+        trunk=int(trunk),
+        links=links,
+        feet=foot_geoms,
+        dofs=np.asarray(robot.dof_index, np.int64),
+    )
 
 
 def make_model(
@@ -158,7 +185,11 @@ def _ctrl(robot: Robot, tau: jax.Array, nu: int) -> jax.Array:
 
 
 def imu_readings(
-    robot: Robot, base_quat_w: jax.Array, base_angvel_b: jax.Array, base_acc_w: jax.Array
+    robot: Robot,
+    base_quat_w: jax.Array,
+    base_angvel_b: jax.Array,
+    base_acc_w: jax.Array,
+    gravity_w: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
     """What the model's ``gyro`` and ``accelerometer`` at the IMU site read, from the state.
 
@@ -173,12 +204,15 @@ def imu_readings(
       base_quat_w: (4,) trunk orientation (w, x, y, z).
       base_angvel_b: (3,) trunk angular velocity in B [rad/s].
       base_acc_w: (3,) acceleration of the trunk origin in W [m/s^2].
+      gravity_w: (3,) gravity in W [m/s^2] (default: the model's; a slope tilts it).
 
     Returns:
       (gyro_b (3,) [rad/s], acc_b (3,) specific force in B [m/s^2]).
     """
     rot = controller.quat_to_mat(base_quat_w)
-    gravity_w = jnp.asarray(_gravity_w(robot), base_acc_w.dtype)
+    if gravity_w is None:
+        gravity_w = _gravity_w(robot)
+    gravity_w = jnp.asarray(gravity_w, base_acc_w.dtype)
     return base_angvel_b, rot.T @ (base_acc_w - gravity_w)
 
 
@@ -241,13 +275,21 @@ def init(
     by all of them, for that many (``physics.data_sizes``); MJX ignores it.
     """
     data = _standing_data(robot, phys.data_sizes(robot, mx, n_worlds))
-    data = data.replace(qpos=initial_qpos(robot, params.init_xy_w, params.init_yaw))
+    qpos = initial_qpos(robot, params.init_xy_w, params.init_yaw)
+    if "foot_radius_scale" in params.factors:  # the same penetration with the other feet
+        scale = params.factors["foot_radius_scale"]
+        qpos = qpos.at[2].add((scale - 1.0) * robot.foot_radius_m)
+    data = data.replace(qpos=qpos)
+    actuators = {}
+    if "torque_lag_s" in params.factors:
+        actuators["tau_lag"] = jnp.zeros(12, jnp.float32)
     return SimState(
         data=data,
         ctrl=controller.init_state(jnp.asarray(robot.q_nominal, jnp.float32)),
         key=key,
         step=jnp.array(0, jnp.int32),
         contact=jnp.ones(4, bool),
+        actuators=actuators,
     )
 
 
@@ -296,6 +338,7 @@ def _step(
     """``step`` under the caller's matmul precision."""
     ids = _ids(robot)
     data = state.data
+    factors = params.factors
     t = state.step.astype(jnp.float32) * mx.opt.timestep
     truth = _robot_state(robot, data, state.contact)
     with jax.named_scope("planner"):
@@ -303,8 +346,17 @@ def _step(
     with jax.named_scope("controller"):
         kin = kinematics.leg_kinematics(robot, truth.q)  # shared by the controller and friction
         ctrl_state, cmd = controller.control(
-            robot, params.ctrl, state.ctrl, truth, ref, params.gait.base_height_m, kin
-        )
+            robot, params.ctrl, state.ctrl, truth, ref, params.gait.base_height_m, kin,
+            gravity_w=randomize.slope_gravity_w(robot.gravity_mps2, factors),
+        )  # fmt: skip
+    tau, actuators = cmd.tau, state.actuators
+    if any(f in factors for f in randomize.ACTUATOR_FACTORS):
+        tau, lag = randomize.actuate(
+            robot.torque_limit_nm, robot.timestep_s, factors, cmd.tau,
+            actuators.get("tau_lag", cmd.tau), state.step == 0,
+        )  # fmt: skip
+        if "tau_lag" in actuators:
+            actuators = {"tau_lag": lag}
 
     with jax.named_scope("friction"):  # under each foot, from the patch map
         rot = controller.quat_to_mat(truth.base_quat_w)
@@ -312,8 +364,15 @@ def _step(
         mu_feet = terrain.friction_at(params.terrain, feet_w[:, :2])
         friction = mx.geom_friction.at[ids.foot_geoms, 0].set(mu_feet)
     with jax.named_scope("physics"):
-        ctrl = _ctrl(robot, cmd.tau, data.ctrl.shape[-1])
-        new_data = mjx.step(mx.replace(geom_friction=friction), data.replace(ctrl=ctrl))
+        ctrl = _ctrl(robot, tau, data.ctrl.shape[-1])
+        fields = randomize.model_fields(ids, mx, factors, robot.gravity_mps2)
+        stepped = data.replace(ctrl=ctrl)
+        friction_nm = randomize.joint_friction_nm(robot.torque_limit_nm, truth.qd, factors)
+        if friction_nm is not None:
+            stepped = stepped.replace(
+                qfrc_applied=stepped.qfrc_applied.at[ids.dofs].set(friction_nm)
+            )
+        new_data = mjx.step(mx.replace(geom_friction=friction, **fields), stepped)
 
     # true normal force of each foot at t_k (from the solve of this step)
     normal = phys.foot_normal_forces(robot, new_data)
@@ -322,7 +381,9 @@ def _step(
     raw = Raw(
         qpos=data.qpos,
         qvel=data.qvel,
-        actuator_force=_take(new_data.actuator_force, robot.actuator_index),  # at t_k, as qacc
+        actuator_force=randomize.sensor_torque(
+            _take(new_data.actuator_force, robot.actuator_index), factors
+        ),  # at t_k, as qacc
         base_acc_w=new_data.qacc[:3],
         noise_key=key_noise,
         q_des=cmd.q_des,
@@ -339,12 +400,17 @@ def _step(
         key=key,
         step=state.step + 1,
         contact=labels.contact_labels(normal, robot.defaults.label_contact_min_n),
+        actuators=actuators,
     )
     return new_state, raw
 
 
 def record(
-    robot: Robot, noise: sensors.SensorNoise, raw: Raw, v_slip: float = labels.V_SLIP_MPS
+    robot: Robot,
+    noise: sensors.SensorNoise,
+    raw: Raw,
+    v_slip: float = labels.V_SLIP_MPS,
+    factors: dict | None = None,
 ) -> tuple[Record, jax.Array]:
     """The ``Record`` of one step from its ``Raw``, and whether the robot was fine.
 
@@ -357,6 +423,8 @@ def record(
       noise: the rollout's sensor noise.
       raw: one step's raw quantities.
       v_slip: label threshold [m/s].
+      factors: the rollout's factors (``RolloutParams.factors``): a slope's
+        gravity, encoder quantisation.
 
     Returns:
       (record, ok): ok () bool is False once the robot fell (trunk below
@@ -371,8 +439,11 @@ def record(
     contact, slip = labels.slip_labels(
         raw.contact_force_n, foot_vel_w, robot.defaults.label_contact_min_n, v_slip
     )
+    factors = {} if factors is None else factors
     rot = controller.quat_to_mat(quat)
-    gyro_b, acc_b = imu_readings(robot, quat, angvel_b, raw.base_acc_w)
+    gravity_w = randomize.slope_gravity_w(robot.gravity_mps2, factors)
+    gyro_b, acc_b = imu_readings(robot, quat, angvel_b, raw.base_acc_w, gravity_w)
+    down_w = jnp.array([0.0, 0.0, -1.0]) if gravity_w is None else gravity_w / robot.gravity_mps2
     meas = sensors.measure(
         raw.noise_key,
         noise,
@@ -381,8 +452,10 @@ def record(
         tau=raw.actuator_force,
         gyro_b=gyro_b,
         acc_b=acc_b,
-        gravity_b=rot.T @ jnp.array([0.0, 0.0, -1.0]),
+        gravity_b=rot.T @ down_w,
     )
+    if "encoder_resolution_rad" in factors:
+        meas = meas._replace(q=randomize.quantize_encoders(meas.q, factors))
     kin_meas = kinematics.leg_kinematics(robot, meas.q)
     rec = Record(
         q=meas.q,
@@ -453,7 +526,9 @@ def run_chunk(
 
     state, raw = jax.lax.scan(body, state, None, length=n_steps)
     with jax.named_scope("record"), jax.default_matmul_precision(MATMUL_PRECISION):
-        rec, ok = jax.vmap(record, in_axes=(None, None, 0, None))(robot, params.noise, raw, v_slip)
+        rec, ok = jax.vmap(record, in_axes=(None, None, 0, None, None))(
+            robot, params.noise, raw, v_slip, params.factors
+        )
     return state, {f: getattr(rec, f) for f in fields}, ok
 
 

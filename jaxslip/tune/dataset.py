@@ -101,6 +101,36 @@ def robot_of_manifest(manifest: dict, source: str = "dataset") -> robots.Robot:
     return robots.load(robots.DEFAULT)
 
 
+#: Largest interval between two stamps, in nominal intervals, that a log may have
+#: (a few dropped samples in a row); beyond it no nominal interval exists.
+MAX_GAP_INTERVALS = 5.0
+
+
+def sample_interval(t: np.ndarray, source: str = "rollouts") -> float:
+    """The nominal sample interval of the time stamps ``t`` [s]: the median interval.
+
+    Metrics and the tuner's windows count samples, and a duration is a count
+    times this interval (SPEC §9). Real logs have jittered stamps and dropped
+    samples (SPEC §14's timing factors): the median is their nominal rate, and a
+    dropped sample shortens a duration by one interval.
+
+    Raises:
+      InputError: fewer than two stamps, a stamp not after the one before, or a
+        gap beyond ``MAX_GAP_INTERVALS`` nominal intervals.
+    """
+    dt = np.diff(np.asarray(t, np.float64))
+    if dt.size == 0 or not np.all(dt > 0):
+        raise InputError(source, "t", "time stamps must be strictly increasing, T >= 2")
+    if np.allclose(dt, dt[0], rtol=1e-6, atol=1e-9):
+        return float(dt[0])  # uniform: its first interval (the value before SPEC §14)
+    nominal = float(np.median(dt))
+    if dt.max() > MAX_GAP_INTERVALS * nominal:
+        k = int(np.argmax(dt))
+        raise InputError(source, "t", f"a gap of {dt[k]:.4g} s after t = {t[k]:.4g} s is over "
+                         f"{MAX_GAP_INTERVALS:g} nominal intervals ({nominal:.4g} s)")  # fmt: skip
+    return nominal
+
+
 def _check_shapes(arrays: dict, source: str, n: int, t_len: int) -> None:
     for key, shape in SHAPES.items():
         if key in arrays and arrays[key].shape != (n, t_len) + shape:

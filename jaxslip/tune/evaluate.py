@@ -21,7 +21,7 @@ from jaxslip.detect import core, metrics, runtime
 from jaxslip.errors import InputError
 from jaxslip.schema import LEGS
 from jaxslip.tune import loss as loss_mod
-from jaxslip.tune.dataset import Batch
+from jaxslip.tune.dataset import Batch, sample_interval
 from jaxslip.tune.tuner import bucket_size, pad_rollouts, to_float64
 
 TRUTH_KEYS = ("base_vel_w", "base_quat_w")  # what the base-velocity error is measured against
@@ -115,14 +115,6 @@ def metrics_dict(m: metrics.Metrics, index=None) -> dict:
         "fp": int(get(m.fp)),
         "fn": int(get(m.fn)),
     }
-
-
-def sample_interval(t: np.ndarray, source: str = "rollouts") -> float:
-    """The uniform sample interval of ``t`` [s]; InputError if not uniform."""
-    dt = np.diff(np.asarray(t, np.float64))
-    if dt.size == 0 or not np.allclose(dt, dt[0], rtol=1e-6, atol=1e-9):
-        raise InputError(source, "t", "metrics need uniformly sampled time stamps")
-    return float(dt[0])
 
 
 _detection_metrics = jax.jit(metrics.detection_metrics, static_argnums=(3,))

@@ -49,7 +49,7 @@ from jaxslip.detect import core, metrics
 from jaxslip.errors import InputError
 from jaxslip.tune import evaluate
 from jaxslip.tune import loss as loss_mod
-from jaxslip.tune.dataset import Batch
+from jaxslip.tune.dataset import Batch, sample_interval
 
 EPS_V_MODES = ("calibrated", "percentile", "config")
 METRIC_COLUMNS = (*evaluate.METRIC_KEYS, "flagged_fraction", "n_events")
@@ -269,7 +269,7 @@ def grid_metrics(
     n = evaluate.label.shape[0]
     masks = np.ones((1, n), bool) if bin_masks is None else np.asarray(bin_masks, bool)
     same = calib is None
-    dt = float(evaluate.t[1] - evaluate.t[0])
+    dt = sample_interval(evaluate.t)
     base = core.astype(grid.base, jnp.result_type(float))
     if mesh is not None and mesh.devices.size > 1:
         ev, masks = _pad_neutral(evaluate, masks, sharding.padded_size(n, mesh))

@@ -48,7 +48,7 @@ from jaxslip import sharding
 from jaxslip.detect import core, runtime
 from jaxslip.detect import metrics as metrics_mod
 from jaxslip.tune import loss as loss_mod
-from jaxslip.tune.dataset import Batch
+from jaxslip.tune.dataset import Batch, sample_interval
 
 
 @dataclasses.dataclass(frozen=True)
@@ -316,7 +316,7 @@ def hard_metrics(
 
     ``mesh``: rollout mesh to split the rollouts over (None: unsharded).
     """
-    dt = float(batch.t[1] - batch.t[0])
+    dt = sample_interval(np.asarray(batch.t))
     m = _hard_counts(det, params, batch, dt, multi(mesh))
     return {k: float(v) for k, v in m._asdict().items()}
 
@@ -486,7 +486,7 @@ def tune(
 
     windowed = config.window_s is not None
     if windowed:
-        dt = float(np.asarray(train.t[1] - train.t[0]))
+        dt = sample_interval(np.asarray(train.t))
         length = int(round(config.window_s / dt))
         burn = int(round(config.burn_in_s / dt))
         n_windows = int(train.t.shape[0]) // length - 1
