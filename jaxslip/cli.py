@@ -73,6 +73,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise-scale", type=_nonneg_float, default=1.0, help="sensor noise multiplier")
     _add_record(p)
     _add_physics(p)
+    _add_processes(p, wait=True)
     p.set_defaults(func=_cmd_simulate)
 
     # detect (issue 4): hard-threshold thesis detector on a robot log.
@@ -182,6 +183,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
     p.add_argument("--gait", choices=("crawl", "trot"), help="tune on this gait's rollouts only")
     _add_devices(p)
+    _add_processes(p, wait=True)
     p.set_defaults(func=_cmd_tune)
 
     # evaluate (issue 5): SPEC §9 metrics of a config on a dataset.
@@ -238,6 +240,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
     p.add_argument("--block", type=_positive_int, default=8, help="grid points per vmap block")
     _add_devices(p)
+    _add_processes(p)
     _add_mismatch(p)
     p.set_defaults(func=_cmd_sweep)
 
@@ -338,6 +341,48 @@ def _add_devices(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="split the rollouts over the first N local JAX devices (default: all)",
     )
+
+
+def _add_processes(p: argparse.ArgumentParser, wait: bool = False) -> None:
+    g = p.add_argument_group(
+        'several processes (one job over several hosts; README "Several hosts")',
+        "give all three to every process of the job, or none: under SLURM (srun) or Open "
+        "MPI (mpirun) with several tasks they are detected; else one process",
+    )
+    g.add_argument("--coordinator", metavar="HOST:PORT", help="address of process 0")
+    g.add_argument("--num-processes", type=_positive_int, metavar="N", help="processes in the job")
+    g.add_argument("--process-id", type=int, metavar="K", help="this process, 0 <= K < N")
+    if wait:
+        g.add_argument(
+            "--wait-s",
+            type=_positive_float,
+            default=1800.0,
+            metavar="S",
+            help="how long a process waits for another's next chunk before giving up (default "
+            "%(default)g)",
+        )
+
+
+def _join(args: argparse.Namespace) -> tuple[int, int]:
+    """Joins the job of several processes the flags (or the launcher) ask for, before any JAX work.
+
+    Returns:
+      (process index, process count); (0, 1) for one process.
+    """
+    from jaxslip import sharding
+
+    return sharding.initialize(args.coordinator, args.num_processes, args.process_id)
+
+
+def _say(process: tuple[int, int], text: str) -> None:
+    """One line about this process's share of a job of several processes (nothing alone)."""
+    if process[1] > 1:
+        print(f"process {process[0]} of {process[1]}: {text}", flush=True)
+
+
+def _ranges(pairs) -> str:
+    """``[(0, 2), (4, 6)]`` as ``0-1, 4-5`` (half-open ranges, shown inclusive)."""
+    return ", ".join(f"{a}-{b - 1}" if b - a > 1 else f"{a}" for a, b in pairs) or "none"
 
 
 def _check_devices(args: argparse.Namespace) -> None:
@@ -441,14 +486,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.scenario]
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError("--out", None, f"{args.out} exists and is not a directory")
+    process = _join(args)
     _check_physics(args)
     _check_devices(args)
     robot = robots.load(args.robot)
-    total = args.rollouts * int(round(seconds / robot.timestep_s))
+    batch = min(args.batch, args.rollouts)
+    _say_chunks(process, args.rollouts, batch, "--out", args.out)
     desc = f"simulate {robot.name} {args.scenario}"
-    with tqdm(total=total, unit="step", unit_scale=True, desc=desc) as bar:
+    with tqdm(unit="step", unit_scale=True, desc=desc) as bar:
 
-        def progress(done, _total):
+        def progress(done, total):
+            bar.total = total
             bar.update(done - bar.n)
 
         manifest = generate.generate_dataset(
@@ -457,7 +505,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             args.rollouts,
             seconds,
             args.seed,
-            batch=min(args.batch, args.rollouts),
+            batch=batch,
             v_slip=args.v_slip,
             noise_scale=args.noise_scale,
             on_progress=progress,
@@ -465,6 +513,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             record=args.record,
             robot=robot,
             physics=args.physics,
+            wait_s=args.wait_s,
         )
     c = manifest["counts"]
     print(
@@ -472,6 +521,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"{c['valid']} valid, {c['invalid']} invalid (fallen or diverged)"
     )
     return 0
+
+
+def _say_chunks(process, rollouts: int, batch: int, option: str, folder: str) -> None:
+    """Prints which chunks and rollouts this process of a job simulates (nothing alone)."""
+    from jaxslip import generate
+
+    share = generate.chunk_share(rollouts, batch, *process)
+    chunks = ", ".join(str(c) for c, _, _ in share) or "none"
+    rows = _ranges([(a, b) for _, a, b in share])
+    _say(process, f"simulates chunks {chunks} (rollouts {rows} of {rollouts}) into {folder} "
+         f"({option}); process 0 writes the manifest when every chunk exists")  # fmt: skip
 
 
 def _cmd_detect(args: argparse.Namespace) -> int:
@@ -553,14 +613,18 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     from jaxslip.tune import pipeline
 
     config = tuner_config(args)
+    process = _join(args)
     _check_devices(args)
     from jaxslip.detect import registry
 
     registry.get(args.detector, "--detector")  # before any simulation
     out = files.writable_file(args.out, "--out")
     t0 = time.perf_counter()
-    source = args.data if args.simulate is None else _simulate_in_process(args)
+    source = args.data if args.simulate is None else _simulate_in_process(args, process)
     sim_s = None if args.simulate is None else time.perf_counter() - t0
+    what = ("tunes on every training rollout (each process loads them all); the minibatches, "
+            "calibration and validation are split over")  # fmt: skip
+    _say_rows(process, args.devices, what, "config")
     with tqdm(total=args.steps, unit="step", desc="tune") as bar:
 
         def on_step(info):
@@ -586,8 +650,22 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     if "comparison" in summary:
         for name, r in summary["comparison"]["methods"].items():
             print(f"  {name}: F1 {r['f1'] or 0:.3f}, event recall {r['event_recall'] or 0:.3f}")
-    print(f"wrote {args.out}" + (f" and report in {args.report}" if args.report else ""))
+    if process[0] == 0:
+        print(f"wrote {args.out}" + (f" and report in {args.report}" if args.report else ""))
     return 0
+
+
+def _say_rows(process, devices, what: str, output: str) -> None:
+    """Prints how a job of several processes splits the rollout axis (nothing alone)."""
+    if process[1] == 1:
+        return
+    from jaxslip import sharding
+
+    mesh = sharding.job_mesh(devices)
+    mine = sum(d.process_index == process[0] for d in mesh.devices.flat)
+    _say(process, f"{what} the job's {mesh.devices.size} devices ({mine} here: block "
+         f"{process[0] + 1} of {process[1]} of each padded rollout axis); process 0 writes the "
+         f"{output}")  # fmt: skip
 
 
 def tuner_config(args: argparse.Namespace):
@@ -617,8 +695,12 @@ def _format_params(params: dict) -> str:
     return ", ".join(f"{k} {fmt(v)}" for k, v in params.items())
 
 
-def _simulate_in_process(args: argparse.Namespace):
-    """``jaxslip tune --simulate``: the rollouts in memory (``--save-data``: also on disk)."""
+def _simulate_in_process(args: argparse.Namespace, process: tuple[int, int] = (0, 1)):
+    """``jaxslip tune --simulate``: the rollouts in memory (``--save-data``: also on disk).
+
+    Several processes: each simulates its chunks into ``--save-data`` (needed:
+    shared storage), then every process reads the whole dataset from it.
+    """
     from tqdm import tqdm
 
     from jaxslip import files, generate, robots
@@ -628,17 +710,24 @@ def _simulate_in_process(args: argparse.Namespace):
     _check_physics(args, devices=False)
     # MuJoCo Warp simulates on one device; --devices is then the tuner's alone
     sim_devices = 1 if args.physics == "warp" else args.devices
+    if process[1] > 1 and args.save_data is None:
+        raise InputError("--save-data", None, f"{process[1]} processes simulate into one dataset "
+                         "folder on storage they all see; name it (--save-data DIR)")  # fmt: skip
     robot = robots.load(args.robot)
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
-    total = args.rollouts * int(round(seconds / robot.timestep_s))
+    batch = min(args.sim_batch, args.rollouts)
+    _say_chunks(process, args.rollouts, batch, "--save-data", args.save_data)
     desc = f"simulate {robot.name} {args.simulate}"
-    with tqdm(total=total, unit="step", unit_scale=True, desc=desc) as bar:
+    with tqdm(unit="step", unit_scale=True, desc=desc) as bar:
+
+        def progress(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+
         return generate.simulate_scenario(
-            args.simulate, args.rollouts, seconds, args.sim_seed,
-            batch=min(args.sim_batch, args.rollouts),
-            on_progress=lambda done, _total: bar.update(done - bar.n),
-            devices=sim_devices, record=args.record, out_dir=args.save_data, robot=robot,
-            physics=args.physics,
+            args.simulate, args.rollouts, seconds, args.sim_seed, batch=batch,
+            on_progress=progress, devices=sim_devices, record=args.record,
+            out_dir=args.save_data, robot=robot, physics=args.physics, wait_s=args.wait_s,
         )  # fmt: skip
 
 
@@ -678,7 +767,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                                          "eps_p": "eps-p", "lowpass_cutoff_hz": "cutoff"}[name],
                                  None, "is a thesis parameter; use --param NAME=...")  # fmt: skip
             grid[name] = values
+    process = _join(args)
     _check_devices(args)
+    _say_rows(process, args.devices, "evaluates every grid block on rollouts split over",
+              "sweep's files")  # fmt: skip
     with tqdm(unit="block", desc="sweep") as bar:
 
         def on_block(done, total):
@@ -689,7 +781,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             args.data, args.out, grid, args.factors, args.eps_v_mode, args.config, args.contact,
             args.block, on_block, args.devices, args.detector, args.allow_robot_mismatch,
         )  # fmt: skip
-    print(f"wrote {path}")
+    if process[0] == 0:
+        print(f"wrote {path}")
     return 0
 
 

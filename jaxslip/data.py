@@ -26,6 +26,13 @@ umask, 0644 by default), so an interrupted run leaves only whole chunks, and a
 rerun with the same arguments resumes at the first missing one; every chunk of
 a dataset holds the same keys.
 
+Several processes (``jaxslip.sharding``: one job over several hosts) write
+one dataset folder on shared storage together: each process writes only the
+chunks it owns (``sharding.owned``: chunk c is process c mod P's), never the
+manifest; process 0 writes the manifest, once the files of all chunks exist
+(``DatasetWriter(shared=True)``, ``finish``), and the others wait for it. Such
+a dataset is the one a single process writes, chunk for chunk.
+
 A dataset can also live in memory (``MemoryDataset``: a manifest and the
 arrays ``load_rollouts`` would return); ``load_manifest``, ``iter_chunks``-free
 ``load_rollouts`` and ``describe`` take one wherever they take a directory.
@@ -35,6 +42,7 @@ import json
 import os
 import pathlib
 import platform
+import time
 from collections.abc import Iterator
 from typing import NamedTuple
 
@@ -46,6 +54,7 @@ from jaxslip.files import _json_default, atomic_write_bytes, write_json
 MANIFEST = "manifest.json"
 FORMAT_VERSION = 1
 ALWAYS_LOADED = ("t", "valid", "rollout_index")  # loaded whatever keys are asked for
+WAIT_S = 1800.0  # several processes: longest wait for another process's next chunk [s]
 
 
 def chunk_name(index: int) -> str:
@@ -114,6 +123,13 @@ class DatasetWriter:
       header: manifest fields that identify the run (scenario, seed, config,
         labels, ...). A directory holding a manifest with a different header
         is refused rather than mixed.
+      shared: several processes write this folder at once (``sharding.owned``
+        says which chunks each writes). Then chunks are written without
+        touching the manifest, a chunk counts as done when its file exists
+        (files appear whole, atomically), and only the lead (``lead``) writes
+        the manifest: when it starts (if none exists) and in ``finish``, after
+        waiting for every chunk's file. The others ``wait_complete``.
+      lead: with ``shared``, whether this process writes the manifest.
     """
 
     IDENTITY_KEYS = (
@@ -126,9 +142,13 @@ class DatasetWriter:
         "labels",
     )
 
-    def __init__(self, out_dir: str | os.PathLike, header: dict):
+    def __init__(
+        self, out_dir: str | os.PathLike, header: dict, shared: bool = False, lead: bool = True
+    ):
         self.dir = pathlib.Path(out_dir)
         self.header = {"format_version": FORMAT_VERSION, **header}
+        self.shared = bool(shared)
+        self.lead = bool(lead) or not self.shared
         self.dir.mkdir(parents=True, exist_ok=True)
         path = self.dir / MANIFEST
         if path.exists():
@@ -147,14 +167,16 @@ class DatasetWriter:
         else:
             self.chunks = []
             self.keys = None
-        self._write_manifest(complete=False)
+        if self.lead:
+            self._write_manifest(complete=False)
 
     def has_chunk(self, index: int) -> bool:
-        """Whether chunk ``index`` was already written (by this or an earlier run)."""
-        return (
-            any(c["index"] == index for c in self.chunks)
-            and (self.dir / chunk_name(index)).exists()
-        )
+        """Whether chunk ``index`` was already written (by this or an earlier run).
+
+        Shared: its file exists (any process's, this run's or an earlier one's).
+        """
+        exists = (self.dir / chunk_name(index)).exists()
+        return exists and (self.shared or any(c["index"] == index for c in self.chunks))
 
     def write_chunk(self, index: int, arrays: dict) -> None:
         """Writes one chunk of rollouts atomically and records it in the manifest.
@@ -182,11 +204,50 @@ class DatasetWriter:
         }
         self.chunks = [c for c in self.chunks if c["index"] != index] + [entry]
         self.chunks.sort(key=lambda c: c["index"])
-        self._write_manifest(complete=False)
+        if not self.shared:
+            self._write_manifest(complete=False)
 
-    def finish(self, extra: dict | None = None) -> dict:
-        """Marks the dataset complete; returns the final manifest."""
+    def finish(
+        self, extra: dict | None = None, n_chunks: int | None = None, wait_s: float = WAIT_S
+    ) -> dict:
+        """Marks the dataset complete; returns the final manifest.
+
+        Shared (the lead only): first waits until the files of chunks
+        ``0 .. n_chunks - 1`` exist, then lists them from the files themselves.
+
+        Raises:
+          InputError: shared, and no further chunk file appeared for ``wait_s``
+            seconds (naming the first missing chunk), or chunks with other keys.
+        """
+        if self.shared:
+            if n_chunks is None:
+                raise ValueError("a shared DatasetWriter needs n_chunks to finish")
+            wait_for_chunks(self.dir, n_chunks, wait_s)
+            self.chunks = [_chunk_entry(self.dir, b) for b in range(n_chunks)]
+            keys = {tuple(c.pop("keys")) for c in self.chunks}
+            if len(keys) > 1:
+                raise InputError(str(self.dir), "keys", f"chunks hold different arrays: {keys}")
+            self.keys = list(keys.pop()) if keys else None
         return self._write_manifest(complete=True, extra=extra)
+
+    def wait_complete(self, n_chunks: int, wait_s: float = WAIT_S) -> dict:
+        """Shared, not the lead: waits for the lead's complete manifest; returns it.
+
+        Raises:
+          InputError: no further chunk appeared, or the manifest was not marked
+            complete, within ``wait_s`` seconds.
+        """
+        wait_for_chunks(self.dir, n_chunks, wait_s)
+        deadline = time.monotonic() + wait_s
+        while True:
+            manifest = _read_manifest(self.dir) if (self.dir / MANIFEST).exists() else {}
+            if manifest.get("complete") and len(manifest.get("chunks", ())) == n_chunks:
+                return manifest
+            if time.monotonic() > deadline:
+                raise InputError(str(self.dir / MANIFEST), "complete", f"every chunk exists, but "
+                                 f"process 0 did not write the complete manifest within "
+                                 f"{wait_s:g} s")  # fmt: skip
+            time.sleep(0.2)
 
     def _write_manifest(self, complete: bool, extra: dict | None = None) -> dict:
         n_valid = sum(c["valid"] for c in self.chunks)
@@ -201,6 +262,49 @@ class DatasetWriter:
         }
         write_json(self.dir / MANIFEST, manifest)
         return manifest
+
+
+def wait_for_chunks(directory: str | os.PathLike, n_chunks: int, wait_s: float = WAIT_S) -> None:
+    """Waits until the files of chunks ``0 .. n_chunks - 1`` exist in ``directory``.
+
+    The clock restarts whenever another chunk appears, so a slow job that
+    makes progress never times out; a process that died does.
+
+    Raises:
+      InputError: no new chunk for ``wait_s`` seconds (naming the first missing one).
+    """
+    directory = pathlib.Path(directory)
+    missing = [b for b in range(n_chunks) if not (directory / chunk_name(b)).exists()]
+    last = time.monotonic()
+    pause = 0.05
+    while missing:
+        time.sleep(pause)
+        pause = min(2 * pause, 1.0)
+        still = [b for b in missing if not (directory / chunk_name(b)).exists()]
+        if len(still) < len(missing):
+            last = time.monotonic()
+        elif time.monotonic() - last > wait_s:
+            raise InputError(
+                str(directory / chunk_name(still[0])),
+                None,
+                f"{len(still)} of {n_chunks} chunks still missing after {wait_s:g} s without "
+                "progress; did a process of the job stop? Rerun the same command on every "
+                "process to resume",
+            )
+        missing = still
+
+
+def _chunk_entry(directory: pathlib.Path, index: int) -> dict:
+    """A manifest's entry for a chunk, read from its file (with its ``keys``, for a check)."""
+    path = directory / chunk_name(index)
+    try:
+        with np.load(path) as npz:
+            valid, first = npz["valid"], npz["rollout_index"]
+            keys = sorted(npz.files)
+    except (OSError, ValueError, KeyError) as err:
+        raise InputError(str(path), None, f"unreadable chunk ({err})") from None
+    return {"index": index, "file": chunk_name(index), "rollouts": int(valid.shape[0]),
+            "first_rollout": int(first[0]), "valid": int(np.sum(valid)), "keys": keys}  # fmt: skip
 
 
 def _identity(header: dict) -> dict:
@@ -343,3 +447,4 @@ def load_rollouts(directory: Source, keys: list[str] | None = None) -> dict[str,
         if k != "t":
             out[k] = np.concatenate([c[k] for c in chunks], axis=0)
     return out
+

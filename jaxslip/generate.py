@@ -208,6 +208,20 @@ class _Plan:
         return np.where(idx < self.rollouts, idx, first), min(self.batch, self.rollouts - first)
 
 
+def chunk_share(
+    rollouts: int, batch: int, process: int | None = None, count: int | None = None
+) -> list[tuple[int, int, int]]:
+    """The chunks one process of a job simulates: (chunk, first rollout, end) for each.
+
+    Chunk c holds rollouts [c · batch, min((c + 1) · batch, rollouts)) and is
+    simulated by process c mod count (``sharding.owned``); default: this
+    process of this job.
+    """
+    n_chunks = -(-int(rollouts) // int(batch))
+    return [(c, c * batch, min((c + 1) * batch, rollouts))
+            for c in sharding.owned(n_chunks, process, count)]  # fmt: skip
+
+
 def _simulate_chunks(
     plan: _Plan, todo: list[int], mesh, on_steps: Callable[[int, int], None]
 ) -> Iterator[tuple[int, dict]]:
@@ -261,8 +275,17 @@ def _run(
     keep: bool,
     on_progress: Callable[[int, int], None] | None,
     devices: sharding.Devices,
+    wait_s: float = data.WAIT_S,
 ) -> tuple[dict, dict | None]:
-    """Simulates (and writes, with ``out_dir``) a plan; returns (manifest, arrays or None)."""
+    """Simulates (and writes, with ``out_dir``) a plan; returns (manifest, arrays or None).
+
+    Several processes (``jax.process_count() > 1``): this process simulates
+    the chunks it owns (``chunk_share``) into the shared ``out_dir``; process 0
+    writes the manifest when all exist, the others wait for it
+    (``data.DatasetWriter(shared=True)``); with ``keep`` every process then
+    reads the whole dataset from the folder. Progress counts this process's
+    chunks only.
+    """
     mesh = sharding.rollout_mesh(phys.rollout_devices(plan.physics, devices))
     head = header(
         plan.robot,
@@ -278,12 +301,23 @@ def _run(
         mesh,
         plan.physics,
     )
-    writer = data.DatasetWriter(out_dir, head) if out_dir is not None else None
-    total = plan.rollouts * plan.n_steps
+    process, count = jax.process_index(), jax.process_count()
+    shared = count > 1  # several processes: each writes its chunks of one folder
+    if shared and out_dir is None:
+        raise InputError("--save-data", None, f"{count} processes simulate into one dataset "
+                         "folder on storage they all see; name it (--save-data DIR)")  # fmt: skip
+    writer = (
+        data.DatasetWriter(out_dir, head, shared=shared, lead=process == 0)
+        if out_dir is not None
+        else None
+    )
+    mine = sharding.owned(plan.n_chunks, process, count)
+    total = sum(plan.chunk_rollouts(b)[1] for b in mine) * plan.n_steps
+    keep_here = keep and not shared  # several processes: all read the folder at the end
     full: dict[str, np.ndarray] = {}
 
     def keep_chunk(b, arrays):
-        if not keep:
+        if not keep_here:
             return
         first = b * plan.batch
         if plan.n_chunks == 1:
@@ -297,12 +331,12 @@ def _run(
                 full[k] = np.empty((plan.rollouts,) + v.shape[1:], v.dtype)
             full[k][first : first + v.shape[0]] = v
 
-    done = 0  # rollouts finished
+    done = 0  # rollouts finished (of this process's chunks)
     todo = []
-    for b in range(plan.n_chunks):
+    for b in mine:
         if writer is not None and writer.has_chunk(b):
             done += plan.chunk_rollouts(b)[1]
-            if keep:
+            if keep_here:
                 keep_chunk(b, _read_chunk(writer, b))
             if on_progress is not None:
                 on_progress(done * plan.n_steps, total)
@@ -331,8 +365,10 @@ def _run(
             del arrays
         for f in pending:
             f.result()
-    if writer is not None:
-        manifest = writer.finish()
+    if writer is not None and writer.lead:
+        manifest = writer.finish(n_chunks=plan.n_chunks, wait_s=wait_s)
+    elif writer is not None:
+        manifest = writer.wait_complete(plan.n_chunks, wait_s)
     else:
         n_valid = int(np.sum(full["valid"]))
         manifest = {
@@ -348,6 +384,8 @@ def _run(
             "chunks": [],
             "in_memory": True,
         }
+    if keep and shared:
+        full = data.load_rollouts(out_dir)
     return manifest, (full if keep else None)
 
 
@@ -397,6 +435,7 @@ def generate_dataset(
     record: str | Sequence[str] = "default",
     robot: Robot | str | None = None,
     physics: str = phys.DEFAULT,
+    wait_s: float = data.WAIT_S,
 ) -> dict:
     """Simulates a scenario and writes it as a dataset (``jaxslip.data``).
 
@@ -436,13 +475,24 @@ def generate_dataset(
         (default) or ``"warp"`` (MuJoCo Warp, needs warp-lang; one device). It
         is part of the dataset's identity (the manifest's
         ``config.physics.implementation``): a resume with the other is refused.
+      wait_s: several processes: how long to wait for another process's next
+        chunk (process 0, before it writes the manifest), or for the manifest
+        (the others) before giving up [s].
+
+    Several processes (``sharding.initialize``): each simulates its share of
+    the chunks (``chunk_share``: chunk c on process c mod P) into the same
+    ``out_dir`` on shared storage, on its own local devices, so the chunks are
+    those of one process, bit for bit; process 0 writes the manifest once
+    every chunk's file exists, and every process returns it. A rerun of the
+    same job (any number of processes) resumes: chunks whose files exist are
+    skipped.
 
     Returns:
       The final manifest (dict).
     """
     plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
                  noise_scale, record, physics)  # fmt: skip
-    return _run(plan, out_dir, False, on_progress, devices)[0]
+    return _run(plan, out_dir, False, on_progress, devices, wait_s)[0]
 
 
 def simulate_scenario(
@@ -460,12 +510,16 @@ def simulate_scenario(
     out_dir=None,
     robot: Robot | str | None = None,
     physics: str = phys.DEFAULT,
+    wait_s: float = data.WAIT_S,
 ) -> data.MemoryDataset:
     """Simulates a scenario into memory; the same arrays a dataset directory loads to.
 
     Same arguments and rollouts as ``generate_dataset`` (rollout i depends
     only on (seed, i), ``batch`` and ``physics``); with ``out_dir`` the
-    dataset is also written there (and resumed from there).
+    dataset is also written there (and resumed from there). Several
+    processes need ``out_dir`` (shared storage): each simulates its chunks
+    there, as ``generate_dataset`` does, and then every process reads the
+    whole dataset back from it.
 
     Returns:
       ``data.MemoryDataset``: its ``arrays`` equal ``data.load_rollouts`` of
@@ -475,7 +529,7 @@ def simulate_scenario(
     """
     plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
                  noise_scale, record, physics)  # fmt: skip
-    manifest, arrays = _run(plan, out_dir, True, on_progress, devices)
+    manifest, arrays = _run(plan, out_dir, True, on_progress, devices, wait_s)
     name = (
         f"<{plan.robot.name} {scenario} simulated in memory: seed {plan.seed}, "
         f"{plan.rollouts} rollouts>"
@@ -487,6 +541,7 @@ def simulate_scenario(
 
 __all__ = [
     "RECORD_ALL",
+    "chunk_share",
     "RECORD_CHOICES",
     "RECORD_DEFAULT",
     "gait_names",

@@ -116,12 +116,15 @@ def put_model(model: mujoco.MjModel, physics: str = DEFAULT) -> mjx.Model:
     silently, and the robot's solver setting is chosen for that), the
     warnings of real overflows (contacts, constraint rows) stay on.
     """
+    # this process's first device: MJX's default, jax.devices()[0], is process 0's
+    # in a job of several processes (sharding.initialize); alone they are the same
+    device = jax.local_devices()[0]
     if check(physics) == "mjx":
-        return mjx.put_model(model)
+        return mjx.put_model(model, device=device)
     _configure_warp()
     from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
 
-    mx = mjx.put_model(model, impl="warp")
+    mx = mjx.put_model(model, impl="warp", device=device)
     warn = int(OverflowType.ALL & ~(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS))
     opt = mx.opt
     return mx.replace(opt=opt.replace(_impl=opt._impl.replace(warn_overflow=warn)))
@@ -160,10 +163,11 @@ def put_data(
     Warp: broadcast the result over the batch with ``vmap`` (its contact
     fields stay unbatched, one list for all worlds), never with ``tree.map``.
     """
+    device = jax.local_devices()[0]  # as in put_model
     if sizes is None:
-        return mjx.put_data(model, data)
+        return mjx.put_data(model, data, device=device)
     naconmax, njmax = sizes
-    return mjx.put_data(model, data, impl="warp", naconmax=naconmax, njmax=njmax)
+    return mjx.put_data(model, data, impl="warp", naconmax=naconmax, njmax=njmax, device=device)
 
 
 @functools.cache

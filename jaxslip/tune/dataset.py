@@ -13,9 +13,10 @@ from collections.abc import Iterable
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import data, robots, schema
+from jaxslip import data, robots, schema, sharding
 from jaxslip.errors import InputError
 
 CONTACT_SOURCES = ("estimated", "true", "planned")
@@ -56,6 +57,29 @@ def take(batch: Batch, index) -> Batch:
 def n_rollouts(batch: Batch) -> int:
     """Number of rollouts in a batch."""
     return int(batch.label.shape[0])
+
+
+def pad(batch: Batch, size: int) -> Batch:
+    """``batch`` with ``size`` − N inert rollouts appended (as it is when N ≥ ``size``).
+
+    The one padding of the rollout axis after the dataset (the tuner's bucketed
+    counts, a split over devices, the evaluation's float64 copies): each added
+    rollout is a copy of rollout 0 with its contact input, true stance and
+    labels all False, so no loss, calibration, count or metric sees it (tested
+    for every registered detector). Numpy stays numpy, JAX arrays stay JAX.
+    """
+    n = n_rollouts(batch)
+    if size <= n:
+        return batch
+    log, stance, label = sharding.pad_rollouts((batch.log, batch.stance, batch.label), size)
+    real = (np.arange(size) < n)[:, None, None]
+    log = {**log, "contact": log["contact"] & real} if "contact" in log else log
+    return Batch(batch.t, log, stance & real, label & real)
+
+
+def to_jax(batch: Batch) -> Batch:
+    """Every array of ``batch`` as a JAX array (``jnp.asarray``: on the default device)."""
+    return jax.tree.map(jnp.asarray, batch)
 
 
 class Loaded(NamedTuple):

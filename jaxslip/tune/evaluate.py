@@ -21,8 +21,8 @@ from jaxslip.detect import core, metrics, runtime
 from jaxslip.errors import InputError
 from jaxslip.schema import LEGS
 from jaxslip.tune import loss as loss_mod
-from jaxslip.tune.dataset import Batch
-from jaxslip.tune.tuner import bucket_size, pad_rollouts, to_float64
+from jaxslip.tune.dataset import Batch, pad
+from jaxslip.tune.tuner import bucket_size, to_float64
 
 TRUTH_KEYS = ("base_vel_w", "base_quat_w")  # what the base-velocity error is measured against
 METRIC_KEYS = (
@@ -78,7 +78,7 @@ def detector_flags(
     core.check_inputs(det, {"t": None, **batch.log}, "evaluation rollouts")
 
     def padded64(b: Batch) -> Batch:
-        return pad_rollouts(to_float64(b), bucket_size(b.label.shape[0]))
+        return pad(to_float64(b), bucket_size(b.label.shape[0]))
 
     with jax.enable_x64(True):
         b64 = padded64(batch)

@@ -104,12 +104,19 @@ def tune_dataset(
         detector's ``grid``; None: skip it.
       on_step: tuner progress callback (``tuner.tune``).
       on_stage: called with a short text as each stage starts.
-      devices: device selection (``sharding.rollout_mesh``; default: all
-        local devices); tuning and the report's grid search split rollouts
-        over them. Recorded in the provenance (``device.devices_used``).
+      devices: device selection (``sharding.job_mesh``; default: all local
+        devices, of every process of a job); tuning and the report's grid
+        search split rollouts over them. Recorded in the provenance
+        (``device.devices_used``).
       gait: tune on this gait's rollouts only (``"crawl"`` or ``"trot"``;
         None: all). Recorded in the provenance.
       detector: the registered detector to tune.
+
+    Several processes (``sharding.initialize``): every process loads the whole
+    dataset and runs the same tuning on the job's mesh (``sharding.job_mesh``:
+    minibatch gradients, calibration, validation and the report's grid search
+    split over every device of every process), so all reach the same result;
+    process 0 writes the config and the report.
 
     Returns:
       The summary dict (also ``report.json`` when ``report_dir`` is given);
@@ -119,7 +126,7 @@ def tune_dataset(
     """
     det = registry.get(detector, "tune", "detector")
     stage = on_stage or (lambda _s: None)
-    mesh = sharding.rollout_mesh(devices)
+    mesh = sharding.job_mesh(devices)
     config = config or tuner.TunerConfig()
     files.writable_file(out_path, "out_path")
     t_start = time.perf_counter()
@@ -196,7 +203,8 @@ def tune_dataset(
         "calibrate_and_validate": time.perf_counter() - t_tuned,
     }
     cfg = tuner.to_config(det, params, contact_f_min, provenance, robot)
-    runtime.save_config(cfg, out_path)
+    if sharding.is_lead():
+        runtime.save_config(cfg, out_path)
     summary = {
         "data": _name(data_dir),
         "split": f"{len(tr)} training / {len(va)} validation rollouts (valid), "
@@ -216,7 +224,8 @@ def tune_dataset(
         comparison = report.compare(result, cfg, train, val, grid, mesh)
         summary["comparison"] = comparison
         summary = _sanitize(summary)
-        report.write_report(report_dir, summary, report.figures(result, comparison))
+        if sharding.is_lead():
+            report.write_report(report_dir, summary, report.figures(result, comparison))
     return _sanitize(summary)
 
 
@@ -300,16 +309,18 @@ def sweep_dataset(
       contact_source: detector contact input.
       block_size: grid points per vmapped block.
       on_block: progress callback.
-      devices: device selection (``sharding.rollout_mesh``; default: all
-        local devices) the rollouts are split over; recorded per run in
-        ``OUT/provenance.json``.
+      devices: device selection (``sharding.job_mesh``; default: all local
+        devices, of every process of a job) the rollouts are split over;
+        recorded per run in ``OUT/provenance.json``. Several processes: each
+        loads the dataset, every block runs over the job's devices, and
+        process 0 writes the sweep's files.
       detector: the detector to sweep (default: the config's, else "thesis").
       allow_robot_mismatch: sweep a config on a dataset of another robot.
 
     Returns:
       Path of ``results.csv``.
     """
-    mesh = sharding.rollout_mesh(devices)
+    mesh = sharding.job_mesh(devices)
     cfg = runtime.load_config(config_path) if config_path else None
     name = detector or (cfg.detector if cfg else "thesis")
     det = registry.get(name, "sweep", "detector")
@@ -344,6 +355,8 @@ def sweep_dataset(
         out_dir, g, loaded.batch, identity, bins, None, eps_v_mode, block_size, on_block, mesh,
         provenance,
     )  # fmt: skip
+    if not sharding.is_lead():
+        return path
     swept = {k: sorted(set(g.points[:, i].tolist())) for i, k in enumerate(g.names)}
     pngs = report.sweep_heatmaps(sweep.read_results(path), swept)
     for png_name, png in pngs.items():

@@ -23,6 +23,10 @@ and ``OUT/results.csv`` is assembled from the blocks in grid order (no row
 lost or duplicated). ``OUT/provenance.json`` lists the runs (devices used,
 versions, blocks computed by each run).
 
+Several processes (``jaxslip.sharding.job_mesh``): every process holds the
+rollouts, every block runs over the devices of all of them, and process 0
+alone writes the files (it also decides which blocks a resume computes).
+
 Several devices (``mesh``, ``jaxslip.sharding``): the evaluated rollouts are
 split over a 1-D mesh on the rollout axis, padded to a multiple of the device
 count with neutral rollouts (no contact, stance or label: they add nothing to
@@ -47,7 +51,7 @@ import numpy as np
 from jaxslip import files, sharding
 from jaxslip.detect import core, metrics
 from jaxslip.errors import InputError
-from jaxslip.tune import evaluate
+from jaxslip.tune import dataset, evaluate
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.dataset import Batch
 
@@ -192,28 +196,17 @@ _grid_jit = jax.jit(
 
 
 def _pad_neutral(batch: Batch, masks: np.ndarray, size: int) -> tuple[Batch, np.ndarray]:
-    """Pads the rollouts to ``size`` with copies whose contact, stance and label are False."""
+    """Pads the rollouts to ``size`` with inert ones (``dataset.pad``), the bin masks with False."""
     n = batch.label.shape[0]
     if n == size:
         return batch, masks
-    padded = Batch(batch.t, *sharding.pad_rollouts(tuple(batch[1:]), size))
-    real = (np.arange(size) < n)[:, None, None]
-    padded = padded._replace(
-        log={**padded.log, "contact": padded.log["contact"] & real},
-        stance=padded.stance & real,
-        label=padded.label & real,
-    )
     masks = np.concatenate([masks, np.zeros((masks.shape[0], size - n), bool)], axis=1)
-    return padded, masks
-
-
-def _jax(batch: Batch) -> Batch:
-    return jax.tree.map(jnp.asarray, batch)
+    return dataset.pad(batch, size), masks
 
 
 def _place(batch: Batch, mesh: sharding.Mesh) -> Batch:
     """Rollouts split over the mesh (a no-op for arrays already placed so), ``t`` copied."""
-    batch = _jax(batch)
+    batch = dataset.to_jax(batch)
     return Batch(
         sharding.replicate(batch.t, mesh), *sharding.shard_rollouts(tuple(batch[1:]), mesh)
     )
@@ -274,12 +267,12 @@ def grid_metrics(
     if mesh is not None and mesh.devices.size > 1:
         ev, masks = _pad_neutral(evaluate, masks, sharding.padded_size(n, mesh))
         ev = _place(ev, mesh)
-        cal = ev if same else sharding.replicate(_jax(calib), mesh)
+        cal = ev if same else sharding.replicate(dataset.to_jax(calib), mesh)
         masks = jax.device_put(jnp.asarray(masks), sharding.rollout_sharding(mesh, axis=1))
         base = sharding.replicate(base, mesh)
     else:
-        ev = _jax(evaluate)
-        cal = ev if same else _jax(calib)
+        ev = dataset.to_jax(evaluate)
+        cal = ev if same else dataset.to_jax(calib)
         masks = jnp.asarray(masks)
     inputs = _BlockInputs(cal, ev, masks, base)
     pts = jnp.asarray(points, jnp.result_type(float))
@@ -379,6 +372,7 @@ def run_sweep(
             default=float,
         )
     )  # fmt: skip
+    lead = sharding.is_lead()  # several processes: all compute, process 0 writes
     spec_path = out / "sweep.json"
     if spec_path.exists():
         try:
@@ -389,23 +383,27 @@ def run_sweep(
             raise InputError(
                 str(spec_path), None, "holds a different sweep; choose another --out or delete it"
             )
-    else:
+    elif lead:
         files.write_json(spec_path, ident)
     masks = np.stack([m for _, _, m in bins])
     evaluate, masks = place_rollouts(evaluate, masks, mesh)
     points = grid.points
     n_blocks = -(-points.shape[0] // block_size)
-    runs, record = _start_run(out, provenance)
+    runs, record = _start_run(out, provenance if lead else None)
+    # the blocks to compute: process 0's view, shared (every process joins each block)
+    todo = sharding.from_lead(np.array([not block_path(out, b).exists() for b in range(n_blocks)]))
     for b in range(n_blocks):
         path = block_path(out, b)
-        if not path.exists():
+        if todo[b]:
             first = b * block_size
             block = points[first : first + block_size]
             size = block.shape[0]
             if size < block_size:  # pad so the last block does not recompile
                 block = np.concatenate([block, np.repeat(block[-1:], block_size - size, 0)])
             m = grid_metrics(grid, block, evaluate, calib, eps_v_mode, masks, mesh)
-            m = metrics.Metrics(*(np.asarray(x)[:size] for x in m))
+            m = metrics.Metrics(*(np.asarray(x)[:size] for x in sharding.to_host(m)))
+            if not lead:
+                continue
             rows = _rows(block[:size], first, m, bins)
             files.atomic_write_bytes(path, lambda f, rows=rows: f.write(_csv_bytes(rows)))
             if record is not None:
@@ -413,8 +411,10 @@ def run_sweep(
                 files.write_json(out / "provenance.json", {"runs": runs})
         if on_block is not None:
             on_block(b + 1, n_blocks)
-    parts = [block_path(out, b).read_bytes() for b in range(n_blocks)]
     result = out / "results.csv"
+    if not lead:
+        return result
+    parts = [block_path(out, b).read_bytes() for b in range(n_blocks)]
     head = _csv_bytes([], columns(grid.names))
     files.atomic_write_bytes(result, lambda f: f.write(head + b"".join(parts)))
     return result

@@ -49,6 +49,8 @@ from jaxslip.detect import core, runtime
 from jaxslip.detect import metrics as metrics_mod
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.dataset import Batch
+from jaxslip.tune.dataset import pad as pad_rollouts  # the rollout-axis helpers: dataset's
+from jaxslip.tune.dataset import to_jax as _to_jax
 
 
 @dataclasses.dataclass(frozen=True)
@@ -253,27 +255,6 @@ def bucket_size(n: int) -> int:
     return -(-n // step) * step
 
 
-def pad_rollouts(batch: Batch, size: int) -> Batch:
-    """``batch`` (on the device) with ``size`` − N inert rollouts appended.
-
-    Each is a copy of rollout 0 with its contact input, true stance and
-    labels all False, so no loss, calibration or metric counts it (tested for
-    every registered detector); ``tune`` draws its minibatches from the real
-    rollouts only.
-    """
-    n = int(batch.label.shape[0])
-    if size <= n:
-        return batch
-
-    def pad(x, inert):
-        shape = (size - n,) + x.shape[1:]
-        extra = jnp.zeros(shape, x.dtype) if inert else jnp.broadcast_to(x[:1], shape)
-        return jnp.concatenate([x, extra])
-
-    log = {k: pad(v, k == "contact") for k, v in batch.log.items()}
-    return Batch(batch.t, log, pad(batch.stance, True), pad(batch.label, True))
-
-
 def take_jax(batch: Batch, index) -> Batch:
     """``dataset.take`` inside jit (an index array of rollouts)."""
     return Batch(batch.t, {k: v[index] for k, v in batch.log.items()},
@@ -429,11 +410,6 @@ class TuneResult(NamedTuple):
                 f"{self.steps_run} steps)")  # fmt: skip
 
 
-def _to_jax(batch: Batch) -> Batch:
-    return Batch(jnp.asarray(batch.t), {k: jnp.asarray(v) for k, v in batch.log.items()},
-                 jnp.asarray(batch.stance), jnp.asarray(batch.label))  # fmt: skip
-
-
 def tune(
     det: core.Detector,
     train: Batch,
@@ -549,12 +525,12 @@ def tune(
             break
     best = calibrate(det, best, train, mesh)
     return TuneResult(
-        params=jax.device_get(best),
+        params=sharding.to_host(best),
         best_step=best_step,
         steps_run=steps_run,
         history=history,
         val_metrics=hard_metrics(det, best, val, mesh),
-        scales=np.asarray(scale),
+        scales=np.asarray(sharding.to_host(scale)),
         seconds=time.perf_counter() - start,
     )
 
