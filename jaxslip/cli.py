@@ -76,6 +76,20 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_processes(p, wait=True)
     p.set_defaults(func=_cmd_simulate)
 
+    # merge (issue 23): datasets of one scenario, robot and settings -> one dataset.
+    p = sub.add_parser(
+        "merge",
+        help="merge datasets of one scenario, robot and settings (other seeds) into one",
+        description="Merges complete datasets (jaxslip simulate, other seeds) of one scenario, "
+        "robot and settings into a new dataset folder OUT, without copying: its chunks are hard "
+        "links to the inputs' chunk files (symbolic links across filesystems). Rollouts keep "
+        "their index within their seed; the manifest lists the seeds. A field that differs is "
+        "refused, by name.",
+    )
+    p.add_argument("inputs", nargs="+", metavar="DIR", help="datasets to merge (two or more)")
+    p.add_argument("--out", required=True, metavar="DIR", help="new dataset (must not exist)")
+    p.set_defaults(func=_cmd_merge)
+
     # detect (issue 4): hard-threshold thesis detector on a robot log.
     p = sub.add_parser(
         "detect",
@@ -520,6 +534,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         f"wrote {args.out}: {c['rollouts']} rollouts x {seconds:g} s, "
         f"{c['valid']} valid, {c['invalid']} invalid (fallen or diverged)"
     )
+    return 0
+
+
+def _cmd_merge(args: argparse.Namespace) -> int:
+    """``jaxslip merge DIR... --out DIR``: one dataset of several, by links."""
+    from jaxslip import data
+
+    manifest = data.merge(args.inputs, args.out)
+    c = manifest["counts"]
+    links = sorted({ch["link"] for ch in manifest["chunks"]})
+    seeds = ", ".join(str(s["seed"]) for s in manifest["sources"])
+    n = len(manifest["chunks"])
+    print(f"wrote {args.out}: {c['rollouts']} rollouts ({c['valid']} valid) of seeds {seeds} in "
+          f"{n} chunks, {' and '.join(links)} links to the inputs' files")  # fmt: skip
     return 0
 
 
