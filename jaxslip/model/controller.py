@@ -325,7 +325,8 @@ def control(
       kin: ``kinematics.leg_kinematics(robot, truth.q)`` if the caller has it
         (``simulate.step`` shares it with the labels); computed otherwise.
       gravity_w: (3,) gravity in W where it is not -g e_z (a slope,
-        ``randomize.slope_gravity_w``): the trunk force then cancels -m g_w.
+        ``randomize.slope_gravity_w``): the trunk force then cancels -m g_w,
+        and the foot targets move downhill under the CoM's projection.
 
     Returns:
       (new controller state, command).
@@ -396,6 +397,13 @@ def control(
     # swing feet: height referenced to the ground (true trunk height), blended
     dz = ref.ground_weight * (base_height_des_m - truth.base_pos_w[2])
     foot_pos_des_h = ref.foot_pos_des_b + jnp.concatenate([offset, dz[:, None]], -1)
+    if gravity_w is not None:
+        # on a slope the CoM's projection along gravity lies h tan(s) downhill of
+        # the trunk: every foot target moves there, so that the support polygon
+        # (the crawl's triangles) stays under the weight
+        down_h = rot_yaw.T @ gravity_w
+        lean_h = base_height_des_m * down_h[:2] / -down_h[2]
+        foot_pos_des_h = foot_pos_des_h + jnp.concatenate([lean_h, jnp.zeros(1)])[None, :]
     foot_pos_des_b = foot_pos_des_h @ rot_hb
     foot_vel_des_b = ref.foot_vel_des_b @ rot_hb
     q_des = inverse_kinematics(robot, foot_pos_des_b, state.q_des)
