@@ -148,8 +148,10 @@ def heatmap(table: dict, path: pathlib.Path) -> None:
         im = ax.imshow(v, aspect="auto", cmap=cmap)
         for i in range(v.shape[0]):
             for j in range(v.shape[1]):
+                r, g, b, _ = im.cmap(im.norm(v[i, j]))
+                ink = "k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w"
                 ax.text(j, i, "–" if np.isnan(v[i, j]) else f"{v[i, j]:.2f}", ha="center",
-                        va="center", fontsize=7, color="w")  # fmt: skip
+                        va="center", fontsize=7, color=ink)  # fmt: skip
         ax.set_yticks(range(len(configs)), configs)
         ax.set_xticks(range(len(names)), names, rotation=45, ha="right", fontsize=7)
         ax.set_title(titles[m], fontsize=9)
