@@ -16,7 +16,8 @@ names the key and the detector, ``jaxslip.detect.core.check_inputs``):
 * ``contact`` (T, 4) bool — read, or, when absent and ``q``, ``qd``, ``tau``
   are there, estimated from the torques (SPEC §3, ``jaxslip.model.contact``)
   with ``gravity_b`` (default level ground); the estimated GRFs are returned as
-  ``grf_b`` (T, 4, 3) [N];
+  ``grf_b`` (T, 4, 3) [N] and ``contact_force_ratio`` (T, 4) = ||F|| / F_min
+  (the estimator's flag gate reads it);
 * IMU (SPEC §11): ``imu_gyro_b`` (T, 3) [rad/s], ``imu_acc_b`` (T, 3)
   specific force [m/s²], ``gravity_b`` (T, 3) unit gravity direction in B,
   ``base_quat_w`` (T, 4) attitude (w, x, y, z). Where ``gravity_b`` is absent
@@ -248,6 +249,9 @@ def normalize_log(
         rb = _robot(robot)
         f_min = rb.contact_f_min_n if contact_f_min is None else contact_f_min
         out["grf_b"], out["contact"] = _estimate_contact(out, out.get("gravity_b"), f_min, rb)
+        from jaxslip.model import contact
+
+        out["contact_force_ratio"] = contact.force_ratio(out["grf_b"], f_min)
         notes.append(f"contact: estimated from the joint torques (F_min {f_min:g} N)")
     return out
 

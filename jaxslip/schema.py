@@ -81,6 +81,12 @@ TRUTH_KEYS: dict[str, Key] = {
     "base_vel_w": _key("axis", "W", "m/s", "true trunk velocity"),
 }
 
+#: What the readers derive where they estimate contact from the joint torques (SPEC §3):
+#: not read from a log (the estimated contact is ||F|| > F_min).
+DERIVED_KEYS: dict[str, Key] = {
+    "contact_force_ratio": _key("leg", "-", "1", "||F|| / F_min of the torque contact estimate"),
+}
+
 #: The foot-level inputs of the thesis detector (SPEC §10).
 FOOT_KEYS = ("foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")
 #: Measured foot states (what joint encoders give through the kinematics).
@@ -102,7 +108,7 @@ IMU_KEYS = ("imu_gyro_b", "imu_acc_b")
 ORIENTATION_KEY = "base_quat_w"
 
 #: Every key a dataset array may have, with its per-sample shape.
-ALL_KEYS: dict[str, Key] = {**LOG_KEYS, **TRUTH_KEYS}
+ALL_KEYS: dict[str, Key] = {**LOG_KEYS, **TRUTH_KEYS, **DERIVED_KEYS}
 
 
 def shape(name: str) -> tuple[int, ...]:
@@ -128,6 +134,7 @@ def csv_columns(name: str) -> list[str]:
 __all__ = [
     "ALL_KEYS",
     "AXES",
+    "DERIVED_KEYS",
     "DESIRED_FOOT_KEYS",
     "DESIRED_JOINT_KEYS",
     "FOOT_FROM_JOINTS",

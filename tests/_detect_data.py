@@ -96,3 +96,21 @@ def with_imu(log, rng, gyro_noise=0.01, acc_noise=0.05):
     out["gravity_b"] = np.tile([0.0, 0.0, -1.0], (n, 1))
     out["base_quat_w"] = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
     return out
+
+
+def with_force_ratio(log, ramp=19, stance=1.5):
+    """``log`` plus a ``contact_force_ratio`` (T, 4) consistent with its contact.
+
+    ``stance`` in contact; outside it 1 − d / ``ramp`` (at least 0), d the samples to the
+    nearest contact sample: below F_min, but above F_min / 2 for ~``ramp / 2`` samples
+    around each touchdown and lift-off (where the estimator's flag gate φ = ½ opens).
+    """
+    contact = np.asarray(log["contact"], bool)
+    n = contact.shape[0]
+    idx = np.arange(n)
+    ratio = np.empty((n, 4))
+    for leg in range(4):
+        on = idx[contact[:, leg]]
+        d = np.min(np.abs(idx[:, None] - on[None, :]), axis=1) if on.size else np.full(n, n)
+        ratio[:, leg] = np.where(contact[:, leg], stance, np.maximum(0.0, 1.0 - d / ramp))
+    return {**log, "contact_force_ratio": ratio}

@@ -98,7 +98,8 @@ def configs() -> dict[str, runtime.Config]:
 
     The tuned-like thesis config has per-leg ε_v and no low-pass; the tuned-like
     estimator a bias state (σ_bias > 0), LSE's restoration weight 1, no low-pass, a
-    debounce and per-leg thresholds: float64 values, as a config file holds them.
+    debounce, per-leg thresholds and a flag gate (φ 0.55): float64 values, as a config
+    file holds them.
     """
     thesis, estimator = registry.get("thesis"), registry.get("estimator")
 
@@ -118,7 +119,7 @@ def configs() -> dict[str, runtime.Config]:
         "estimator_tuned": config(
             estimator, 47.5, sigma_acc=0.0123, sigma_bias=0.0031, sigma_leg=0.0417, gate=23.7,
             restore_weight=1.0, lowpass_cutoff_hz=None, threshold_mps=[0.071, 0.064, 0.093, 0.088],
-            hysteresis=0.63, min_duration_s=0.003,
+            hysteresis=0.63, min_duration_s=0.003, flag_contact_fraction=0.55,
         ),
     }  # fmt: skip
 

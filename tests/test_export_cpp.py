@@ -26,8 +26,9 @@ import numpy as np
 import pytest
 
 from jaxslip import cli, logs, robots, schema
-from jaxslip.detect import export_cpp, registry, runtime
+from jaxslip.detect import core, export_cpp, registry, runtime
 from jaxslip.errors import InputError
+from jaxslip.model import contact as contact_model
 from jaxslip.model import kinematics
 
 HYQ = robots.load("hyq")
@@ -113,16 +114,18 @@ def read_cpp(path):
 
 
 def python_contact(log, f_min):
-    """Contact of read_log at ``f_min``: its own, or its GRFs thresholded (numpy norm)."""
+    """``log`` with read_log's contact (and force ratio) at ``f_min``: its own, or from its GRFs."""
     if "grf_b" not in log or f_min == LOG_F_MIN:
-        return log["contact"]
-    return np.linalg.norm(log["grf_b"], axis=-1) > f_min
+        return log
+    ratio = contact_model.force_ratio(log["grf_b"], f_min)
+    return {**log, "contact": np.linalg.norm(log["grf_b"], axis=-1) > f_min,
+            "contact_force_ratio": ratio}  # fmt: skip
 
 
 def stream(cfg, log):
     """StreamingDetector flags and its signals after every step."""
     det = runtime.StreamingDetector(cfg)
-    keys = ("t", "contact", *cfg.det.inputs)
+    keys = core.input_keys(cfg.det, log)
     n = log["t"].shape[0]
     flags = np.zeros((n, 4), bool)
     sig = {s: np.zeros((n, 4)) for s in SIGNALS[cfg.detector]}
@@ -138,7 +141,7 @@ def stream(cfg, log):
 def test_cpp_flags_equal_python(build, csv_logs, tmp_path, config, log_name):
     cfg = CONFIGS[config]
     path, log = csv_logs[log_name]
-    log = {**log, "contact": python_contact(log, cfg.contact_f_min)}
+    log = python_contact(log, cfg.contact_f_min)
     res = run_cpp(build.exe(config), path, tmp_path / "flags.csv", "--signals")
     assert res.returncode == 0, res.stderr
     cols = read_cpp(tmp_path / "flags.csv")
@@ -154,6 +157,17 @@ def test_cpp_flags_equal_python(build, csv_logs, tmp_path, config, log_name):
                       "flags compared with the C++ contact", stacklevel=1)  # fmt: skip
         np.testing.assert_allclose(grf, cfg.contact_f_min, rtol=1e-12)  # only ties
         log = {**log, "contact": contact}
+    phi = float(cfg.params.flag_contact_fraction) if cfg.detector == "estimator" else 1.0
+    if torque_contact and phi < 1.0:  # the flag gate: C++ ratio from its own ||F||
+        ratio = cols("grf_norm") / cfg.contact_f_min
+        differ = (ratio > phi) != (log["contact_force_ratio"] > phi)
+        if differ.any():
+            warnings.warn(f"{config} on {log_name}: flag gate differs on {differ.sum()} "
+                          "leg-samples; flags compared with the C++ ratio", stacklevel=1)
+            np.testing.assert_allclose(ratio[differ], phi, rtol=1e-12)  # only ties
+            log = {**log, "contact_force_ratio": ratio}
+        gate_only = (log["contact_force_ratio"] > phi) & ~log["contact"]
+        assert gate_only.any()  # the gate is exercised: legs between phi F_min and F_min
     flags, sig = stream(cfg, log)
     batch = runtime.detect_log(log, cfg)["slip"]
     np.testing.assert_array_equal(slip, flags, err_msg="C++ vs StreamingDetector")
@@ -324,6 +338,10 @@ def test_exported_constants_are_the_python_values(tmp_path):
     k, k2 = kinematics._joint_skews(HYQ)
     assert f"/* joint_skew2 */ {export_cpp._array(k2)}" in header
     assert export_cpp.header_source(cfg, HYQ.chain, foot_radius_m=0.02175) == header
+    tuned = export_cpp.header_source(CONFIGS["estimator_tuned"], HYQ.chain)
+    assert "/* flag_gate */ true,\n    /* flag_fraction */ 0.55}" in tuned
+    untuned = export_cpp.header_source(CONFIGS["estimator_untuned"], HYQ.chain)
+    assert "/* flag_gate */ false,\n    /* flag_fraction */ 1.0}" in untuned
 
 
 def test_cli_export(tmp_path, capsys):

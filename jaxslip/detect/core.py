@@ -13,6 +13,9 @@ of a detector is known to them:
   real; ``None``: not tuned). ``calibrated`` fields are set by ``calibrate``.
 * ``inputs``: the log arrays it reads besides ``t`` and ``contact``
   (SPEC §10/§11 names); a log without one is refused naming the key.
+  ``optional_inputs``: arrays it reads where a log has them (e.g. the
+  estimator's ``contact_force_ratio``, there where contact was estimated from
+  torques); without them it behaves as before they existed.
 * ``signals(log, params, carry=None, temperature=None) -> (signals, carry)``:
   the causal signals of one log (T samples, all legs). ``carry`` resumes a
   previous call, so a long log runs in chunks and gives the same result as
@@ -39,7 +42,11 @@ of a detector is known to them:
 * ``outputs(signals) -> dict``: the signals ``jaxslip detect --out`` writes.
 * ``grid``: default values per field for the tuning report's grid search;
   ``curve``: (field, values) swept for the report's precision–recall curve;
-  ``thresholds``: (output signal, parameter field) pairs the figures draw.
+  ``thresholds``: (output signal, parameter field) pairs the figures draw;
+  ``operating_grid``: (field, values) the event-level operating-point search
+  ranges over after tuning (``jaxslip.tune.operating``): fields that only
+  ``flags`` reads (the signals are computed once); a per-leg field's values
+  are its legs' mean, the tuned legs' ratios kept.
 
 The registry (``jaxslip.detect.registry``) maps names to detectors; adding a
 detector is one file that builds its ``Detector`` and one registry line.
@@ -163,6 +170,9 @@ class Param:
       calibrated: set by the detector's ``calibrate`` from data, not tuned.
       calibrates: the calibration reads it (e.g. the percentile p behind ε_v),
         so with fixed calibrated fields it has no effect.
+      optional: a config may omit it; it then takes ``default``, which must be
+        the detector's behaviour before the field existed (older configs load
+        unchanged).
     """
 
     name: str
@@ -177,6 +187,7 @@ class Param:
     transform: Transform | None = None
     calibrated: bool = False
     calibrates: bool = False
+    optional: bool = False
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -201,6 +212,8 @@ class Detector(NamedTuple):
     grid: tuple[tuple[str, tuple[float, ...]], ...] = ()
     curve: tuple[str, tuple[float, ...]] | None = None
     thresholds: tuple[tuple[str, str], ...] = ()
+    optional_inputs: tuple[str, ...] = ()
+    operating_grid: tuple[tuple[str, tuple[float, ...]], ...] = ()
 
 
 def no_calibration(signals, params):
@@ -312,6 +325,9 @@ def params_from_json(det: Detector, obj: Any, source: str, prefix: str = "params
     out = {}
     for p in det.fields:
         key = f"{prefix}.{p.name}" if prefix else p.name
+        if p.name not in obj and p.optional:
+            out[p.name] = np.full(p.shape, p.default, np.float64)
+            continue
         if p.name not in obj:
             raise InputError(
                 source, key, "missing" + (" (use null for none)" if p.nullable else "")
@@ -356,9 +372,19 @@ def check_inputs(det: Detector, log: Mapping[str, Any], source: str) -> None:
             raise InputError(source, key, f"missing (detector {det.name!r} needs it{how})")
 
 
+def all_inputs(det: Detector) -> tuple[str, ...]:
+    """What a dataset loader should give ``det``: its inputs, then its optional inputs."""
+    return (*det.inputs, *det.optional_inputs)
+
+
+def input_keys(det: Detector, log: Mapping[str, Any]) -> tuple[str, ...]:
+    """The keys ``det`` reads of ``log``: ``t``, ``contact``, its inputs, optional ones present."""
+    return ("t", "contact", *det.inputs, *(k for k in det.optional_inputs if k in log))
+
+
 def log_of(det: Detector, log: Mapping[str, Any]) -> dict[str, Any]:
-    """The arrays of ``log`` that ``det`` reads: ``t``, ``contact`` and ``det.inputs``."""
-    return {k: log[k] for k in ("t", "contact", *det.inputs)}
+    """The arrays of ``log`` that ``det`` reads (``input_keys``)."""
+    return {k: log[k] for k in input_keys(det, log)}
 
 
 def run(det: Detector, log: Mapping[str, Any], params, temperature=None):

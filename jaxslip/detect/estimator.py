@@ -16,10 +16,24 @@ scuffs of a few ms are not slip events, SPEC §8):
 
 soft: each comparison a > b becomes σ((a − b)/T), ∧ a product and ∨ the
 probabilistic sum 1 − (1 − a)(1 − b). The filter's gate softens with its own
-temperature (w_i = α_i σ((γ − d_i)/T_γ)); temperatures are (T_γ, T_θ, T_D).
+temperature (w_i = α_i σ((γ − d_i)/T_γ)); temperatures are (T_γ, T_θ, T_D, T_φ).
 
-Tuned: σ_acc, σ_leg, γ, the cut-off, θ_on per leg and h (D is chosen, not tuned). Inputs are what a
-robot log has: the feet's kinematics (joint encoders), the IMU (gyro,
+Flag gate (``flag_gate``): α in the rule above is the filter's contact input,
+or, where contact was estimated from the joint torques (SPEC §3, the log's
+``contact_force_ratio`` r_k = ‖F̂_k‖ / F_min), a lower cut for the flag alone:
+
+    α^flag_k = α_k ∨ (r_k > φ)   for φ < 1;   α^flag_k = α_k   for φ = 1,
+
+the filter still updating with α_k. A foot that slides at touchdown or
+lift-off, while its force is between φ F_min and F_min, can then be flagged
+(issue 21: φ = ½ adds 4–7 points of trot event recall). φ = 1, the default,
+is the detector as it was; so is any log without ``contact_force_ratio``
+(contact given, not estimated).
+
+Tuned: σ_acc, σ_leg, γ, the cut-off, θ_on per leg and h. D and φ are chosen,
+not tuned by gradient (``jaxslip tune --operating-point events`` picks them
+with θ by an event-level criterion, ``jaxslip.tune.operating``). Inputs are
+what a robot log has: the feet's kinematics (joint encoders), the IMU (gyro,
 specific force, gravity direction) and contact estimated from joint torques.
 ``UNTUNED`` is the fixed-gate reference (LSE's χ² 7.82, SPEC §11's noises).
 """
@@ -62,6 +76,8 @@ class Params(NamedTuple):
       hysteresis: () h = θ_off / θ_on in (0, 1] (1: no hysteresis).
       min_duration_s: () D, how long the speed must stay above θ_on before the
         flag rises [s] (0: at once); not tuned (see ``rule``).
+      flag_contact_fraction: () φ ∈ (0, 1], the flag gate's cut on the torque
+        contact estimate's ‖F̂‖ / F_min (``flag_gate``; 1: α alone); not tuned.
     """
 
     sigma_acc: jax.Array
@@ -73,6 +89,7 @@ class Params(NamedTuple):
     threshold_mps: jax.Array
     hysteresis: jax.Array
     min_duration_s: jax.Array
+    flag_contact_fraction: jax.Array = 1.0
 
 
 _F = estimate.FilterParams()  # the filter's defaults: SPEC §11's untuned values
@@ -96,6 +113,9 @@ FIELDS = (
                transform=core.Interval(0.0, 1.0)),
     core.Param("min_duration_s", "debounce D: how long the speed stays above θ_on before "
                "the flag rises [s]", 0.0, low=0.0, low_open=False),
+    core.Param("flag_contact_fraction", "flag gate φ: besides α, a leg may be flagged where "
+               "the torque contact estimate's ||F|| > φ F_min (1: α alone)", 1.0, low=0.0,
+               high=1.0, high_open=False, optional=True),
 )  # fmt: skip
 UNTUNED = {"gate": estimate.LSE_GATE}  # the fixed χ² gate reference (SPEC §11, LSE)
 
@@ -111,6 +131,8 @@ class Signals(NamedTuple):
       weight: (T, 4) each leg's weight in the filter update.
       base_vel_b: (T, 3) estimated base velocity in B [m/s].
       innovation_b: (T, 4, 3) innovations in B [m/s].
+      force_ratio: (T, 4) r = ‖F̂‖ / F_min of the torque contact estimate (the log's
+        ``contact_force_ratio``), or None where the log has none (``flag_gate``).
     """
 
     contact: jax.Array
@@ -120,6 +142,7 @@ class Signals(NamedTuple):
     weight: jax.Array
     base_vel_b: jax.Array
     innovation_b: jax.Array
+    force_ratio: jax.Array | None = None
 
 
 class Carry(NamedTuple):
@@ -145,15 +168,17 @@ def signals_fn(log: Mapping[str, jax.Array], params: Params, carry=None, tempera
 
     Args:
       log: ``t`` (T,), ``contact`` (T, 4), ``foot_pos_b``, ``foot_vel_b`` (T, 4, 3),
-        ``imu_gyro_b``, ``imu_acc_b``, ``gravity_b`` (T, 3).
+        ``imu_gyro_b``, ``imu_acc_b``, ``gravity_b`` (T, 3); optionally
+        ``contact_force_ratio`` (T, 4) (passed on to the flag gate).
       params: ``Params``.
       carry: ``Carry`` of the previous chunk, or None (robot at rest at t_0).
-      temperature: None (hard gate) or the (T_γ, T_θ, T_D) temperatures; T_γ softens the gate.
+      temperature: None (hard gate) or the (T_γ, T_θ, T_D, T_φ) temperatures; T_γ softens
+        the gate.
 
     Returns:
       (``Signals``, ``Carry``).
     """
-    t_gate, _, _ = core.temperatures(temperature, 3)
+    t_gate, _, _, _ = core.temperatures(temperature, 4)
     t = jnp.asarray(log["t"])
     dtype = jnp.result_type(log["imu_acc_b"], float)
     inputs = estimate.inputs_from_log(
@@ -182,7 +207,7 @@ def signals_fn(log: Mapping[str, jax.Array], params: Params, carry=None, tempera
 
     (state, y), (out, speed) = lax.scan(step, (state0, y0), (inputs, gain), unroll=scan_unroll())
     sig = Signals(log["contact"], inputs.dt, speed, out.mahalanobis, out.weight,
-                  out.base_vel_b, out.innovation_b)  # fmt: skip
+                  out.base_vel_b, out.innovation_b, log.get("contact_force_ratio"))  # fmt: skip
     return sig, Carry(state, signals.LowpassCarry(y, t[-1]))
 
 
@@ -217,15 +242,38 @@ def rule(contact, speed, previous, count, dt, on, off, duration, t_thr=None, t_d
     return beta, count
 
 
+def flag_gate(contact, ratio, fraction, temperature=None):
+    """α^flag, the contact the flag rule reads (module docstring; SPEC §3, §11).
+
+    Hard: α ∨ (r > φ) where φ < 1, else α. Soft (``temperature`` T_φ): the
+    probabilistic sum 1 − (1 − α)(1 − σ((r − φ)/T_φ)) where φ < 1, else α, so
+    φ = 1 is exactly the ungated rule in both forms. Arrays or Python floats.
+
+    Args:
+      contact: α (bool, or float in the soft form).
+      ratio: r = ‖F̂‖ / F_min of the torque contact estimate, or None (α^flag = α).
+      fraction: φ ∈ (0, 1].
+      temperature: None (hard) or T_φ.
+    """
+    if ratio is None:
+        return contact
+    extra = core.greater(ratio, fraction, temperature)
+    if temperature is None:
+        return contact | (extra & (fraction < 1.0))
+    return jnp.where(fraction < 1.0, core.any_of(contact, extra, soft=True), contact)
+
+
 def flags_fn(sig: Signals, params: Params, temperature=None, carry=None):
     """The rule over time (``lax.scan``: hysteresis and debounce remember the past).
 
-    ``temperature``: None (hard) or (T_γ, T_θ, T_D); ``carry``: (β, count) of
-    the previous chunk, or None (no flag, no count).
+    ``temperature``: None (hard) or (T_γ, T_θ, T_D, T_φ); ``carry``: (β, count) of
+    the previous chunk, or None (no flag, no count). The rule reads α^flag
+    (``flag_gate``).
     """
-    _, t_thr, t_dur = core.temperatures(temperature, 3)
+    _, t_thr, t_dur, t_phi = core.temperatures(temperature, 4)
     soft = temperature is not None
     contact = sig.contact if soft else jnp.asarray(sig.contact, bool)
+    contact = flag_gate(contact, sig.force_ratio, params.flag_contact_fraction, t_phi)
     on = params.threshold_mps
     off = on * params.hysteresis
     legs = sig.slip_speed.shape[-1:]
@@ -246,12 +294,16 @@ def flags_fn(sig: Signals, params: Params, temperature=None, carry=None):
 
 
 def soft_scales_fn(sig: Signals, stance, params: Params) -> jax.Array:
-    """(s_γ, s_θ, s_D): γ; stance slip speed's 90th percentile (≥ mean θ); max(D, dt)."""
+    """(s_γ, s_θ, s_D, s_φ): γ; stance slip speed's 90th percentile (≥ mean θ); max(D, dt); 1.
+
+    s_φ = 1: the force ratio r = ‖F̂‖ / F_min is in units of F_min.
+    """
     mask = jnp.asarray(stance, bool).reshape(-1)
     s = signals.masked_percentile(sig.slip_speed.reshape(-1), mask, 90.0)
     dt = jnp.max(sig.dt)
     scales = jnp.stack([params.gate, jnp.maximum(s, jnp.mean(params.threshold_mps)),
-                        jnp.maximum(params.min_duration_s, dt)])  # fmt: skip
+                        jnp.maximum(params.min_duration_s, dt),
+                        jnp.ones_like(params.gate)])  # fmt: skip
     return jax.lax.stop_gradient(scales)
 
 
@@ -270,17 +322,19 @@ class Stream:
     """The hard estimator detector one sample at a time, in plain Python float64.
 
     ``estimate.StreamingFilter`` (the filter's step, mirrored in Python floats),
-    then the slip speed, the SPEC §10 low-pass and ``rule``, in the order of the
-    batch path; its flags equal ``detect_log``'s.
+    then the slip speed, the SPEC §10 low-pass, ``flag_gate`` and ``rule``, in
+    the order of the batch path; its flags equal ``detect_log``'s.
     """
 
-    __slots__ = ("_params", "_filter", "_on", "_off", "_dur", "_rc", "_t", "_y", "_beta", "_count")
+    __slots__ = ("_params", "_filter", "_on", "_off", "_dur", "_phi", "_rc", "_t", "_y", "_beta",
+                 "_count")  # fmt: skip
 
     def __init__(self, params: Params):
         self._params = params
         self._on = tuple(float(x) for x in params.threshold_mps)
         self._off = tuple(float(x) * float(params.hysteresis) for x in params.threshold_mps)
         self._dur = float(params.min_duration_s)
+        self._phi = float(params.flag_contact_fraction)
         cutoff = float(params.lowpass_cutoff_hz)
         self._rc = None if math.isinf(cutoff) else 1.0 / (2.0 * math.pi * cutoff)
         self.reset()
@@ -299,7 +353,10 @@ class Stream:
         return list(self._y)
 
     def step(self, sample: Mapping) -> int:
-        """One sample (``t``, ``contact`` and ``DETECTOR.inputs``); returns flag bits (LF = 1)."""
+        """One sample (``t``, ``contact``, the inputs, ``contact_force_ratio`` if any) → bits.
+
+        Returns the four flags as bits (LF = bit 0).
+        """
         t = float(sample["t"])
         previous = self._t
         a = core.stream_gain(self, t)
@@ -314,7 +371,9 @@ class Stream:
         inv = 1.0 / math.sqrt(gx * gx + gy * gy + gz * gz)
         gx, gy, gz = gx * inv, gy * inv, gz * inv
         y, beta, count, sqrt = self._y, self._beta, self._count, math.sqrt
-        on, off, dur = self._on, self._off, self._dur
+        on, off, dur, phi = self._on, self._off, self._dur, self._phi
+        ratio = sample.get("contact_force_ratio")
+        ratio = None if ratio is None else _seq(ratio)
         bits = 0
         for i, (ux, uy, uz) in enumerate(out.innovation_b):
             along = ux * gx + uy * gy + uz * gz  # estimate.slip_speed
@@ -323,7 +382,10 @@ class Stream:
             if a is not None:
                 speed = signals.lowpass_update(y[i], speed, a)
             y[i] = speed
-            b, count[i] = rule(bool(contact[i]), speed, beta[i], count[i], dt, on[i], off[i], dur)
+            alpha = bool(contact[i])
+            if ratio is not None:
+                alpha = flag_gate(alpha, float(ratio[i]), phi)
+            b, count[i] = rule(alpha, speed, beta[i], count[i], dt, on[i], off[i], dur)
             beta[i] = b
             if b:
                 bits |= 1 << i
@@ -354,4 +416,10 @@ DETECTOR = core.Detector(
     ),
     curve=("threshold_mps", (0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1, 0.15, 0.2, 0.3)),
     thresholds=(("slip_speed", "threshold_mps"),),
+    optional_inputs=("contact_force_ratio",),
+    operating_grid=(
+        ("threshold_mps", tuple(round(0.03 + 0.005 * k, 3) for k in range(15))),  # 0.03-0.10
+        ("min_duration_s", (0.0, 0.002, 0.004, 0.006, 0.008, 0.010, 0.012)),
+        ("flag_contact_fraction", (1.0, 0.75, 0.5)),
+    ),
 )

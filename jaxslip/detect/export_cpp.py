@@ -182,7 +182,9 @@ def _estimator_params(stream) -> str:
         f"    /* pvv0 */ {_array(f._pvv)},\n"
         f"    /* pvb0 */ {_array(f._pvb)},\n"
         f"    /* pbb0 */ {_array(f._pbb)},\n"
-        f"    /* bias_active */ {_bool(f._bias_active)}}};\n"
+        f"    /* bias_active */ {_bool(f._bias_active)},\n"
+        f"    /* flag_gate */ {_bool(stream._phi < 1.0)},\n"
+        f"    /* flag_fraction */ {_double(stream._phi)}}};\n"
         "using DetectorBase = EstimatorDetector;"
     )
 

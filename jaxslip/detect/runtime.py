@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import files
+from jaxslip import files, schema
 from jaxslip.detect import core, registry, thesis
 from jaxslip.errors import InputError
 from jaxslip.robots import robot as robot_mod
@@ -266,12 +266,14 @@ def check_log(det: core.Detector, log: Mapping[str, Any], source: str) -> int:
     n = t.shape[0]
     if not np.all(np.diff(t) > 0):
         raise InputError(source, "t", "must be strictly increasing")
-    for key in ("contact", *det.inputs):
+    for key in core.input_keys(det, log)[1:]:
         shape = np.shape(log[key])
         if shape[:1] != (n,):
             raise InputError(source, key, f"must have {n} samples (shape ({n}, ...)), got {shape}")
-    if np.shape(log["contact"]) != (n, NUM_LEGS):
-        raise InputError(source, "contact", f"must have shape ({n}, 4)")
+    for key in ("contact", *(k for k in det.optional_inputs if k in log)):
+        want = (n, *schema.shape(key))
+        if np.shape(log[key]) != want:
+            raise InputError(source, key, f"must have shape {want}")
     return n
 
 
@@ -308,7 +310,9 @@ def detect_log(
 
     Args:
       log: dict with ``t`` (T,), ``contact`` (T, 4) bool and the detector's
-        inputs (see ``jaxslip.logs.read_log``).
+        inputs (see ``jaxslip.logs.read_log``), and its optional inputs where
+        the log has them (the estimator's ``contact_force_ratio``, which
+        ``read_log`` adds where it estimates contact from the torques).
       config: the detector config.
       calibration: ``"config"`` (the config's parameters as they are) or
         ``"log"`` (the detector's calibrated fields recomputed from this log,
@@ -336,7 +340,7 @@ def detect_log(
     n = check_log(det, log, source)
     arrays = {
         k: np.asarray(log[k], bool if k == "contact" else np.float64)
-        for k in ("t", "contact", *det.inputs)
+        for k in core.input_keys(det, log)
     }
     with jax.enable_x64(True):
         params = core.astype(config.params, jnp.float64)
@@ -399,7 +403,8 @@ class StreamingDetector:
         Args:
           sample: mapping with ``t`` (float, s), ``contact`` ((4,) bool) and the
             detector's inputs at this instant ((4, 3) arrays or nested lists,
-            (3,) / (4,) vectors; SPEC §10/§11 names and frames).
+            (3,) / (4,) vectors; SPEC §10/§11 names and frames), and its
+            optional inputs where the batch path would have them.
 
         Returns:
           (4,) bool slip flags β (LF, RF, LH, RH), a read-only array.

@@ -19,6 +19,7 @@ shape. Constants are cast to the dtype of ``q``.
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxslip.model.kinematics import solve3
 from jaxslip.robots.robot import Chain, Robot
@@ -241,3 +242,20 @@ def estimate_contact(
     force_b = estimate_grf(robot, q, qd, tau, gravity_b)
     contact = jnp.linalg.norm(force_b, axis=-1) > f_min
     return force_b, contact
+
+
+def force_ratio(force_b, f_min: float) -> np.ndarray:
+    """The ratio ||F|| / F_min of estimated GRFs, float64 (the estimator's flag gate, SPEC §3).
+
+    The readers' ``contact_force_ratio``: the contact estimate is ||F|| > F_min,
+    so r > 1 is contact and r in (φ, 1] a foot that carries less than F_min
+    (``jaxslip.detect.estimator.flag_gate``).
+
+    Args:
+      force_b: (..., 4, 3) estimated ground reaction forces [N] (``estimate_grf``).
+      f_min: F_min [N] of the contact estimate.
+
+    Returns:
+      (..., 4) float64.
+    """
+    return np.linalg.norm(np.asarray(force_b, np.float64), axis=-1) / float(f_min)

@@ -26,6 +26,9 @@ _CONTACT_KEYS = {
     "planned": ("stance_planned",),
 }
 _FACTOR_KEYS = ("contact_true", "slip_label", "foot_mu", "stance_planned", "base_vel_w")
+# derived, not stored: ||F|| / F_min of the torque contact estimate (``contact_source``
+# "estimated" only), for detectors that name it among their (optional) inputs
+RATIO = "contact_force_ratio"
 
 
 class Batch(NamedTuple):
@@ -119,8 +122,15 @@ def _check_finite(valid_arrays: dict, source: str) -> None:
 
 
 def estimate_contact(
-    robot: robots.Robot, q, qd, tau, gravity_b, f_min: float, chunk: int | None = None
-) -> np.ndarray:
+    robot: robots.Robot,
+    q,
+    qd,
+    tau,
+    gravity_b,
+    f_min: float,
+    chunk: int | None = None,
+    with_ratio: bool = False,
+):
     """Contact α from joint torques (SPEC §3) via ``jaxslip.model.contact``, chunked over rollouts.
 
     Args:
@@ -131,20 +141,28 @@ def estimate_contact(
       gravity_b: (N, T, 3) gravity direction in B.
       f_min: F_min [N].
       chunk: rollouts per call (default: 4 on the CPU, 256 on an accelerator).
+      with_ratio: also return ||F|| / F_min (``contact.force_ratio``).
 
     Returns:
-      (N, T, 4) bool.
+      (N, T, 4) bool; with ``with_ratio``, (contact, (N, T, 4) float32 ratio).
     """
     from jaxslip.model import contact as contact_model
 
     if chunk is None:
         chunk = 4 if jax.default_backend() == "cpu" else 256
     fn = jax.jit(contact_model.estimate_contact, static_argnames=("robot", "f_min"))
-    out = []
+    out, ratio = [], []
     for i in range(0, q.shape[0], chunk):
         s = slice(i, i + chunk)
-        out.append(np.asarray(fn(robot, q[s], qd[s], tau[s], gravity_b[s], f_min=float(f_min))[1]))
-    return np.concatenate(out, axis=0) if out else np.zeros(q.shape[:2] + (4,), bool)
+        force, contact = fn(robot, q[s], qd[s], tau[s], gravity_b[s], f_min=float(f_min))
+        out.append(np.asarray(contact))
+        if with_ratio:
+            ratio.append(contact_model.force_ratio(force, f_min).astype(np.float32))
+    shape = q.shape[:2] + (4,)
+    contact = np.concatenate(out, axis=0) if out else np.zeros(shape, bool)
+    if not with_ratio:
+        return contact
+    return contact, np.concatenate(ratio, axis=0) if ratio else np.zeros(shape, np.float32)
 
 
 def rollout_factors(arrays: dict) -> dict[str, np.ndarray]:
@@ -221,16 +239,23 @@ def from_arrays(
     robot = robot_of_manifest(manifest or {}, source)
     if contact_f_min is None:
         contact_f_min = robot.contact_f_min_n
+    inputs = tuple(inputs)
+    ratio = None
     if contact_source == "estimated":
         contact = estimate_contact(
-            robot, arrays["q"], arrays["qd"], arrays["tau"], arrays["gravity_b"], contact_f_min
-        )
+            robot, arrays["q"], arrays["qd"], arrays["tau"], arrays["gravity_b"], contact_f_min,
+            with_ratio=RATIO in inputs,
+        )  # fmt: skip
+        if RATIO in inputs:
+            contact, ratio = contact
     elif contact_source == "true":
         contact = arrays["contact_true"].astype(bool)
     else:
         contact = arrays["stance_planned"].astype(bool)
-    log = {k: np.asarray(arrays[k], np.float32) for k in inputs if k != "contact"}
+    log = {k: np.asarray(arrays[k], np.float32) for k in inputs if k not in ("contact", RATIO)}
     log["contact"] = contact
+    if ratio is not None:  # only where contact is estimated from torques (SPEC §3)
+        log[RATIO] = ratio
     batch = Batch(
         t=t,
         log=log,
@@ -251,7 +276,7 @@ def from_arrays(
 
 
 def _needed(inputs, contact_source, extra_keys) -> list[str]:
-    keys = [k for k in inputs if k != "contact"] + list(_FACTOR_KEYS)
+    keys = [k for k in inputs if k not in ("contact", RATIO)] + list(_FACTOR_KEYS)
     keys += list(_CONTACT_KEYS[contact_source]) + list(extra_keys)
     return sorted(set(keys))
 
@@ -268,8 +293,9 @@ def load(
     Args:
       directory: dataset directory (``jaxslip simulate --out``), or a
         ``data.MemoryDataset`` (simulated in this process, never written).
-      inputs: the detector inputs to load (``core.Detector.inputs``, or the
-        union of several detectors').
+      inputs: the detector inputs to load (``core.Detector.inputs`` and
+        ``optional_inputs``, or the union of several detectors'); the derived
+        ``contact_force_ratio`` is added where contact is estimated.
       contact_source: the detector's contact input: ``"estimated"`` from
         torques (SPEC §3, the default: what a robot has), ``"true"``
         (simulator contact) or ``"planned"`` (the gait's stance phase).

@@ -124,7 +124,7 @@ def tune_dataset(
     files.writable_file(out_path, "out_path")
     t_start = time.perf_counter()
     stage("loading data")
-    inputs = list(det.inputs)
+    inputs = list(core.all_inputs(det))
     if report_dir is not None:  # the reference methods the dataset has inputs for
         available = _available(data_dir)
         inputs += [k for k in report.reference_inputs() if k not in inputs and k in available]
@@ -249,7 +249,8 @@ def evaluate_dataset(
     if eps_v_mode not in CALIBRATION_OF_MODE:
         raise InputError("evaluate", "eps_v_mode", f"must be one of {tuple(CALIBRATION_OF_MODE)}")
     base_vel = evaluate.estimates_base_velocity(cfg.det)
-    inputs = tuple(dict.fromkeys((*cfg.det.inputs, "imu_gyro_b"))) if base_vel else cfg.det.inputs
+    inputs = core.all_inputs(cfg.det)
+    inputs = tuple(dict.fromkeys((*inputs, "imu_gyro_b"))) if base_vel else inputs
     truth = evaluate.TRUTH_KEYS if base_vel else ()
     loaded = _load(data_dir, inputs, contact_source, cfg.contact_f_min, truth)
     runtime.check_dataset_robot(cfg, loaded.robot, _name(data_dir), allow_robot_mismatch)
@@ -326,7 +327,7 @@ def sweep_dataset(
             raise InputError("sweep", driving[0], "cannot sweep a field that sets calibrated "
                              "thresholds with --eps-v-mode config")  # fmt: skip
     f_min = cfg.contact_f_min if cfg else None
-    loaded = dataset.load(data_dir, det.inputs, contact_source, f_min)
+    loaded = dataset.load(data_dir, core.all_inputs(det), contact_source, f_min)
     if cfg is not None:
         runtime.check_dataset_robot(cfg, loaded.robot, str(data_dir), allow_robot_mismatch)
     g = sweep.parameter_grid(det, base, **values)

@@ -198,8 +198,11 @@ def _pad_neutral(batch: Batch, masks: np.ndarray, size: int) -> tuple[Batch, np.
         return batch, masks
     padded = Batch(batch.t, *sharding.pad_rollouts(tuple(batch[1:]), size))
     real = (np.arange(size) < n)[:, None, None]
+    log = {**padded.log, "contact": padded.log["contact"] & real}
+    if "contact_force_ratio" in log:  # no flag gate either
+        log["contact_force_ratio"] = log["contact_force_ratio"] * real
     padded = padded._replace(
-        log={**padded.log, "contact": padded.log["contact"] & real},
+        log=log,
         stance=padded.stance & real,
         label=padded.label & real,
     )

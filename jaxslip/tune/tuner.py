@@ -253,13 +253,16 @@ def bucket_size(n: int) -> int:
     return -(-n // step) * step
 
 
+_INERT = ("contact", "contact_force_ratio")  # zero in padding rollouts: no contact, no gate
+
+
 def pad_rollouts(batch: Batch, size: int) -> Batch:
     """``batch`` (on the device) with ``size`` − N inert rollouts appended.
 
-    Each is a copy of rollout 0 with its contact input, true stance and
-    labels all False, so no loss, calibration or metric counts it (tested for
-    every registered detector); ``tune`` draws its minibatches from the real
-    rollouts only.
+    Each is a copy of rollout 0 with its contact input (and contact force
+    ratio), true stance and labels all False (zero), so no loss, calibration
+    or metric counts it (tested for every registered detector); ``tune``
+    draws its minibatches from the real rollouts only.
     """
     n = int(batch.label.shape[0])
     if size <= n:
@@ -270,7 +273,7 @@ def pad_rollouts(batch: Batch, size: int) -> Batch:
         extra = jnp.zeros(shape, x.dtype) if inert else jnp.broadcast_to(x[:1], shape)
         return jnp.concatenate([x, extra])
 
-    log = {k: pad(v, k == "contact") for k, v in batch.log.items()}
+    log = {k: pad(v, k in _INERT) for k, v in batch.log.items()}
     return Batch(batch.t, log, pad(batch.stance, True), pad(batch.label, True))
 
 

@@ -161,7 +161,7 @@ def dataset_outputs(ref: dict, name: str, directory, configs: dict, contact: str
 
 
 def dataset_logs(directory) -> dict:
-    from jaxslip import data
+    from jaxslip import data, robots
     from jaxslip.model import contact as contact_mod
 
     d = data.load_rollouts(directory)
@@ -170,8 +170,8 @@ def dataset_logs(directory) -> dict:
         log = {k: d[k][i].astype(np.float64) for k in (
             "foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")}  # fmt: skip
         log["t"] = d["t"]
-        _, est = contact_mod.estimate_contact(
-            d["q"][i], d["qd"][i], d["tau"][i], d["gravity_b"][i], 50.0
+        _, est = contact_mod.estimate_contact(  # HyQ: the only robot at 3a20be7
+            robots.load("hyq"), d["q"][i], d["qd"][i], d["tau"][i], d["gravity_b"][i], 50.0
         )
         log["contact"] = np.asarray(est)
         logs[f"sim{int(r)}"] = log
