@@ -181,6 +181,16 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
     p.add_argument("--gait", choices=("crawl", "trot"), help="tune on this gait's rollouts only")
+    p.add_argument(
+        "--operating-point",
+        choices=("tuned", "events"),
+        default="tuned",
+        help="tuned (default): the parameters as gradient tuning leaves them; events: then "
+        "choose the detector's operating-point fields (estimator: threshold, debounce, flag "
+        "gate) on the validation rollouts, per gait: the highest event recall with <= 1 false "
+        "alarm per stance-minute, else the least shortfall from the targets (recorded in the "
+        "config's provenance)",
+    )
     _add_devices(p)
     p.set_defaults(func=_cmd_tune)
 
@@ -556,7 +566,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     _check_devices(args)
     from jaxslip.detect import registry
 
-    registry.get(args.detector, "--detector")  # before any simulation
+    det = registry.get(args.detector, "--detector")  # before any simulation
+    if args.operating_point == "events":
+        from jaxslip.tune import operating
+
+        operating.grid_fields(det)  # a detector without operating-point fields: exit 2
     out = files.writable_file(args.out, "--out")
     t0 = time.perf_counter()
     source = args.data if args.simulate is None else _simulate_in_process(args)
@@ -575,7 +589,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             args.val_fraction, args.split_seed, grid=None if args.no_grid else "default",
             on_step=on_step,
             on_stage=lambda s: bar.set_description(s), devices=args.devices, gait=args.gait,
-            detector=args.detector,
+            detector=args.detector, operating_point=args.operating_point,
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
@@ -583,6 +597,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items()))
     print(f"tuned {m['detector']}: {_format_params(m['params'])}")
     print(summary["outcome"])
+    if summary.get("operating_point"):
+        print(summary["operating_point"])
     if "comparison" in summary:
         for name, r in summary["comparison"]["methods"].items():
             print(f"  {name}: F1 {r['f1'] or 0:.3f}, event recall {r['event_recall'] or 0:.3f}")

@@ -13,7 +13,7 @@ import numpy as np
 from jaxslip import data, files, sharding
 from jaxslip.detect import core, registry, runtime
 from jaxslip.errors import InputError
-from jaxslip.tune import dataset, evaluate, report, sweep, tuner
+from jaxslip.tune import dataset, evaluate, operating, report, sweep, tuner
 from jaxslip.tune.dataset import take
 
 # --eps-v-mode of the command line -> evaluation calibration
@@ -84,6 +84,7 @@ def tune_dataset(
     devices: sharding.Devices = None,
     gait: str | None = None,
     detector: str = "thesis",
+    operating_point: str = "tuned",
 ) -> dict:
     """Tunes a detector on a dataset, exports the SPEC §12 config, optionally writes the report.
 
@@ -110,6 +111,12 @@ def tune_dataset(
       gait: tune on this gait's rollouts only (``"crawl"`` or ``"trot"``;
         None: all). Recorded in the provenance.
       detector: the registered detector to tune.
+      operating_point: ``"tuned"`` (the parameters as gradient tuning leaves
+        them) or ``"events"``: then the detector's ``operating_grid`` fields
+        (estimator: θ_on, D, φ) are chosen on the validation rollouts by the
+        event-level criterion of ``jaxslip.tune.operating`` (per gait, ≤ 1
+        false alarm per stance-minute, highest event recall), recorded in the
+        provenance (``operating_point``).
 
     Returns:
       The summary dict (also ``report.json`` when ``report_dir`` is given);
@@ -118,6 +125,11 @@ def tune_dataset(
       parameters, so the exported config holds them.
     """
     det = registry.get(detector, "tune", "detector")
+    if operating_point not in operating.OPERATING_POINTS:
+        raise InputError("tune", "operating_point",
+                         f"must be one of {operating.OPERATING_POINTS}, got {operating_point!r}")
+    if operating_point == "events":
+        operating.grid_fields(det)  # refuses a detector without one before any work
     stage = on_stage or (lambda _s: None)
     mesh = sharding.rollout_mesh(devices)
     config = config or tuner.TunerConfig()
@@ -140,6 +152,17 @@ def tune_dataset(
     result = tuner.tune(det, train, val, init, config, on_step=on_step, devices=mesh)
     t_tuned = time.perf_counter()
     params = tuner.calibrate_float64(det, result.params, train)
+    t_calibrated = time.perf_counter()
+    chosen = None
+    if operating_point == "events":
+        stage("operating point")
+        chosen = operating.choose(det, params, val, loaded.factors["gait"][va])
+        params = chosen.params
+    t_chosen = time.perf_counter()
+    outcome = result.outcome()
+    if chosen is not None:  # "unchanged" is the gradient stage's; say what came after it
+        fields = ", ".join(chosen.record["chosen_values"])
+        outcome += f"; then {fields} set by the event-level operating point"
     manifest = loaded.manifest
     provenance = _sanitize(
         {
@@ -165,7 +188,7 @@ def tune_dataset(
                 "steps_run": result.steps_run,
                 "best_step": result.best_step,
                 "unchanged": result.unchanged,
-                "outcome": result.outcome(),
+                "outcome": outcome,
                 "val_temperature": config.validation_temperature(),
                 "learning_rate": config.learning_rate,
                 "temperature": [config.temperature_start, config.temperature_end],
@@ -181,6 +204,7 @@ def tune_dataset(
                 "seconds": result.seconds,
             },
             "validation_metrics": result.val_metrics,
+            "operating_point": {"criterion": "tuned"} if chosen is None else chosen.record,
             "versions": data.versions(),
             "device": data.device_info(mesh),
         }
@@ -193,8 +217,10 @@ def tune_dataset(
     provenance["timing_s"] = {  # wall clock of this call's stages, compilation included
         "load": t_loaded - t_start,
         "tune": t_tuned - t_loaded,
-        "calibrate_and_validate": time.perf_counter() - t_tuned,
+        "calibrate_and_validate": time.perf_counter() - t_tuned - (t_chosen - t_calibrated),
     }
+    if chosen is not None:
+        provenance["timing_s"]["operating_point"] = t_chosen - t_calibrated
     cfg = tuner.to_config(det, params, contact_f_min, provenance, robot)
     runtime.save_config(cfg, out_path)
     summary = {
@@ -203,7 +229,8 @@ def tune_dataset(
         f"{loaded.n_invalid} invalid dropped; contact input: {contact_source}",
         "tuned": cfg.to_json() | {"provenance": None},
         "unchanged": result.unchanged,
-        "outcome": result.outcome(),
+        "outcome": outcome,
+        "operating_point": None if chosen is None else operating.summary(chosen.record),
         "timing_s": provenance["timing_s"],
         "history": result.history,
         "soft_hard_agreement": tuner.soft_hard_agreement(
