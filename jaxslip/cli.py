@@ -83,7 +83,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "detector, SPEC §12) on a robot log and writes slip flags, contact, the detector's "
         "signals (thesis: filtered ΔV̄, ΔP) and calibrated thresholds (thesis: ε_v) to an NPZ.",
     )
-    p.add_argument("--config", required=True, metavar="C.json", help="detector config (SPEC §10)")
+    p.add_argument("--config", required=True, metavar="C.json|NAME", help=_config_help())
     p.add_argument("log", metavar="LOG", help="robot log: .npz, .csv, ROS1 .bag or ROS2 bag folder")
     p.add_argument("--out", required=True, metavar="OUT.npz", help="output (written atomically)")
     p.add_argument(
@@ -201,7 +201,7 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Runs the hard detector of a config on a dataset's valid rollouts and "
         "writes SPEC §9 metrics (pooled and per leg) as JSON.",
     )
-    p.add_argument("--config", required=True, metavar="C.json", help="detector config")
+    p.add_argument("--config", required=True, metavar="C.json|NAME", help=_config_help())
     p.add_argument("--data", required=True, metavar="DIR", help="dataset")
     p.add_argument("--json", required=True, metavar="OUT.json", help="metrics to write")
     p.add_argument("--eps-v-mode", choices=("config", "percentile"), default="config")
@@ -231,7 +231,8 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--data", required=True, metavar="DIR", help="dataset")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
-    p.add_argument("--config", metavar="C.json", help="fixed parameters (default: thesis)")
+    p.add_argument("--config", metavar="C.json|NAME",
+                   help=_config_help("fixed parameters (default: thesis)"))  # fmt: skip
     p.add_argument("--margin", type=_float_list, help="thesis: m values, e.g. 0.1,0.3,1")
     p.add_argument("--percentile", type=_float_list, help="thesis: p values")
     p.add_argument("--eps-p", type=_float_list, help="thesis: ε_p values [m]")
@@ -278,11 +279,21 @@ def _build_parser() -> argparse.ArgumentParser:
         "-std=c++17 DIR/detect_csv.cpp -o detect_csv; ./detect_csv LOG.csv FLAGS.csv.",
     )
     p.add_argument(
-        "--cpp", required=True, metavar="CONFIG", help="config to export (thesis or estimator)"
+        "--cpp",
+        required=True,
+        metavar="CONFIG",
+        help=_config_help("config to export (thesis or estimator)"),
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     p.set_defaults(func=_cmd_export)
     return parser
+
+
+def _config_help(what: str = "detector config (SPEC §12)") -> str:
+    from jaxslip import configs  # light: the standard library only
+
+    return (f"{what}: a config file, or a shipped config's name ({', '.join(configs.shipped())}: "
+            "the robot's recommended detector)")  # fmt: skip
 
 
 def _add_robot(p: argparse.ArgumentParser, what: str = "the robot") -> None:

@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxslip import files, schema
+from jaxslip import configs, files, schema
 from jaxslip.detect import core, registry, thesis
 from jaxslip.errors import InputError
 from jaxslip.robots import robot as robot_mod
@@ -169,9 +169,15 @@ def validate_config(obj: Any, source: str = "config") -> Config:
 def load_config(path: str | os.PathLike) -> Config:
     """Reads and validates a config file (SPEC §12; schema 1 files load as thesis).
 
+    Args:
+      path: a config file, or the name of a shipped config (``jaxslip.configs``:
+        ``"hyq"``, ``"go1"``; an existing file of that name wins).
+
     Raises:
-      InputError: unreadable file, invalid JSON, or an invalid field.
+      InputError: neither a file nor a shipped config (naming the shipped ones),
+        unreadable file, invalid JSON, or an invalid field.
     """
+    path = configs.resolve(path)
     try:
         with open(path, encoding="utf-8") as f:
             obj = json.load(f)
