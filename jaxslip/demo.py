@@ -11,6 +11,8 @@ On the shipped defaults it runs on a 2-core CPU in minutes:
    ``OUT/tune_report``; and the thesis detector the same way, for comparison;
 3. export ``OUT/tuned.json`` (SPEC §12) and ``OUT/tuned_thesis.json``;
 4. evaluate side by side on the held-out rollouts: the tuned estimator, the
+   robot's shipped config (``jaxslip.configs``, tuned on more data and set to an
+   event-level operating point; HyQ and Go1), the
    untuned estimator (χ² gate 7.82), the tuned thesis detector, the thesis
    defaults (offline percentile), Focchi's one-leg and multi-leg rules, per
    gait too, and the base-velocity error of the estimator and of plain leg
@@ -246,6 +248,9 @@ def _references(tuned, out) -> list:
             "config",
         )
     ]
+    shipped = _shipped_config(robot)
+    if shipped is not None:  # the robot's recommended detector, untouched by this run's data
+        refs.append((f"estimator shipped ({shipped[0]})", shipped[1], "config"))
     if (out / "tuned_thesis.json").exists() and tuned.detector != "thesis":
         refs.append(("thesis tuned", runtime.load_config(out / "tuned_thesis.json"), "config"))
     # thesis defaults (crawl, sim), the thesis's offline way: each log's own percentile ε_v
@@ -266,6 +271,21 @@ def _references(tuned, out) -> list:
              "config")  # fmt: skip
         )
     return refs  # fmt: skip
+
+
+def _shipped_config(robot):
+    """(name, config) of the shipped config of ``robot`` (``jaxslip.configs``), or None.
+
+    Only where the config records this very robot (name and digest): a spec of another
+    robot that borrows a shipped name gets none.
+    """
+    from jaxslip import configs
+    from jaxslip.detect import runtime
+
+    if robot is None or robot.name not in configs.shipped():
+        return None
+    cfg = runtime.load_config(robot.name)
+    return (robot.name, cfg) if cfg.robot == robot else None
 
 
 def _slug(name: str) -> str:

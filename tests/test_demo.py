@@ -21,7 +21,8 @@ def test_demo_writes_config_report_and_figures(tmp_path):
     assert runtime.load_config(tmp_path / "tuned_thesis.json").detector == "thesis"
     evaluation = json.loads((tmp_path / "evaluation.json").read_text())
     assert list(evaluation) == [
-        "estimator tuned", "estimator untuned (chi2 gate 7.82)", "thesis tuned",
+        "estimator tuned", "estimator untuned (chi2 gate 7.82)", "estimator shipped (hyq)",
+        "thesis tuned",
         "thesis defaults (p 99, per-rollout)", "Focchi one-leg (eps 0.04 m/s)",
         "Focchi multi-leg (eps 1 m/s)",
     ]  # fmt: skip

@@ -1,0 +1,71 @@
+"""The shipped configs (jaxslip.configs): valid, documented, addressable by name everywhere."""
+
+import json
+import pathlib
+import tomllib
+
+import numpy as np
+import pytest
+from _detect_data import synthetic_log, with_imu
+
+from jaxslip import cli, configs
+from jaxslip.detect import runtime
+from jaxslip.errors import InputError
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+
+
+def test_shipped_configs_are_the_robots_estimators_with_provenance():
+    assert configs.shipped() == ("go1", "hyq")
+    for name in configs.shipped():
+        cfg = runtime.load_config(name)
+        assert cfg.detector == "estimator" and cfg.robot.name == name
+        prov = cfg.provenance
+        assert prov["operating_point"]["criterion"] == "events"
+        chosen = prov["operating_point"]["chosen_values"]
+        assert float(cfg.params.min_duration_s) == chosen["min_duration_s"]
+        assert float(cfg.params.flag_contact_fraction) == chosen["flag_contact_fraction"]
+        held = prov["held_out"]
+        seeds = {held["data"]["seed"], prov["operating_point"]["data"]["seed"],
+                 prov["source_provenance"]["data"]["seed"]}  # fmt: skip
+        assert len(seeds) == 3  # tuned, operating point and held-out: three seeds
+        for gait in ("all", "crawl", "trot"):
+            m = held["metrics"][gait]
+            assert 0.0 < m["f1"] <= 1.0 and m["n_rollouts"] > 0
+            assert m["false_alarms_per_min"] >= 0.0 and 0.0 < m["event_recall"] <= 1.0
+        assert held["metrics"]["crawl"]["n_rollouts"] + held["metrics"]["trot"]["n_rollouts"] \
+            == held["metrics"]["all"]["n_rollouts"]
+    package_data = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert package_data["package-data"]["jaxslip.configs"] == ["*.json"]
+
+
+def test_unknown_name_lists_the_shipped_configs(tmp_path, capsys, monkeypatch):
+    with pytest.raises(InputError, match=r"nope: cannot read config: .*\(shipped: go1, hyq\)"):
+        runtime.load_config("nope")
+    rc = cli.main(["detect", "--config", "nope", "log.npz", "--out", str(tmp_path / "o.npz")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "shipped: go1, hyq" in err and "Traceback" not in err
+    rc = cli.main(["export", "--cpp", "hyq.json", "--out", str(tmp_path / "cpp")])
+    assert rc == 2 and "shipped: go1, hyq" in capsys.readouterr().err
+    # an existing file of a shipped config's name wins
+    monkeypatch.chdir(tmp_path)
+    obj = runtime.load_config("go1").to_json()
+    pathlib.Path("hyq").write_text(json.dumps(obj))
+    assert runtime.load_config("hyq").robot.name == "go1"
+
+
+def test_cli_detect_and_export_take_a_shipped_name(tmp_path, capsys):
+    rng = np.random.default_rng(3)
+    log = with_imu(synthetic_log(rng, n=600, slip=(200, 400)), rng)
+    keys = ("t", "contact", "foot_pos_b", "foot_vel_b", "imu_gyro_b", "imu_acc_b", "gravity_b")
+    np.savez(tmp_path / "log.npz", **{k: log[k] for k in keys})
+    rc = cli.main(["detect", "--config", "hyq", str(tmp_path / "log.npz"),
+                   "--out", str(tmp_path / "out.npz")])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    with np.load(tmp_path / "out.npz") as out:
+        assert out["slip"].shape == (600, 4) and out["slip"].any()
+    rc = cli.main(["export", "--cpp", "go1", "--out", str(tmp_path / "cpp")])
+    assert rc == 0, capsys.readouterr().err
+    header = (tmp_path / "cpp" / "jaxslip_detector.hpp").read_text()
+    phi = float(runtime.load_config("go1").params.flag_contact_fraction)
+    assert f"/* flag_gate */ {'true' if phi < 1 else 'false'}" in header
