@@ -35,3 +35,10 @@ p = c.params._replace(flag_contact_fraction=np.float64(1.0))
 runtime.save_config(runtime.Config(c.detector, p, c.contact_f_min, {'note': 'phi 1 ablation'}, c.robot), '/tmp/ship-out/${n}_phi1.json')"
   ev ${n}_shipped_phi1 /tmp/ship-out/${n}_phi1.json /tmp/ship-data/${n}_heldout_s21
 done
+# the demo (README "The two commands"), then the shipped and the demo-tuned config per gait
+# on its 8 held-out rollouts (seed 1)
+$J demo --out /tmp/ship-demo
+for g in crawl trot; do
+  $J evaluate --config hyq --data /tmp/ship-demo/data_test --gait $g --json eval_demo_hyq_$g.json
+  $J evaluate --config /tmp/ship-demo/tuned.json --data /tmp/ship-demo/data_test --gait $g --json eval_demo_tuned_$g.json
+done
