@@ -99,7 +99,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "detector, SPEC §12) on a robot log and writes slip flags, contact, the detector's "
         "signals (thesis: filtered ΔV̄, ΔP) and calibrated thresholds (thesis: ε_v) to an NPZ.",
     )
-    p.add_argument("--config", required=True, metavar="C.json", help="detector config (SPEC §10)")
+    p.add_argument("--config", required=True, metavar="C.json|NAME", help=_config_help())
     p.add_argument("log", metavar="LOG", help="robot log: .npz, .csv, ROS1 .bag or ROS2 bag folder")
     p.add_argument("--out", required=True, metavar="OUT.npz", help="output (written atomically)")
     p.add_argument(
@@ -198,6 +198,16 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
     p.add_argument("--gait", choices=("crawl", "trot"), help="tune on this gait's rollouts only")
+    p.add_argument(
+        "--operating-point",
+        choices=("tuned", "events"),
+        default="tuned",
+        help="tuned (default): the parameters as gradient tuning leaves them; events: then "
+        "choose the detector's operating-point fields (estimator: threshold, debounce, flag "
+        "gate) on the validation rollouts, per gait: the highest event recall with <= 1 false "
+        "alarm per stance-minute, else the least shortfall from the targets (recorded in the "
+        "config's provenance)",
+    )
     _add_devices(p)
     _add_processes(p, wait=True)
     p.set_defaults(func=_cmd_tune)
@@ -209,7 +219,7 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Runs the hard detector of a config on a dataset's valid rollouts and "
         "writes SPEC §9 metrics (pooled and per leg) as JSON.",
     )
-    p.add_argument("--config", required=True, metavar="C.json", help="detector config")
+    p.add_argument("--config", required=True, metavar="C.json|NAME", help=_config_help())
     p.add_argument("--data", required=True, metavar="DIR", help="dataset")
     p.add_argument("--json", required=True, metavar="OUT.json", help="metrics to write")
     p.add_argument("--eps-v-mode", choices=("config", "percentile"), default="config")
@@ -239,7 +249,8 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--data", required=True, metavar="DIR", help="dataset")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
-    p.add_argument("--config", metavar="C.json", help="fixed parameters (default: thesis)")
+    p.add_argument("--config", metavar="C.json|NAME",
+                   help=_config_help("fixed parameters (default: thesis)"))  # fmt: skip
     p.add_argument("--margin", type=_float_list, help="thesis: m values, e.g. 0.1,0.3,1")
     p.add_argument("--percentile", type=_float_list, help="thesis: p values")
     p.add_argument("--eps-p", type=_float_list, help="thesis: ε_p values [m]")
@@ -287,11 +298,21 @@ def _build_parser() -> argparse.ArgumentParser:
         "-std=c++17 DIR/detect_csv.cpp -o detect_csv; ./detect_csv LOG.csv FLAGS.csv.",
     )
     p.add_argument(
-        "--cpp", required=True, metavar="CONFIG", help="config to export (thesis or estimator)"
+        "--cpp",
+        required=True,
+        metavar="CONFIG",
+        help=_config_help("config to export (thesis or estimator)"),
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     p.set_defaults(func=_cmd_export)
     return parser
+
+
+def _config_help(what: str = "detector config (SPEC §12)") -> str:
+    from jaxslip import configs  # light: the standard library only
+
+    return (f"{what}: a config file, or a shipped config's name ({', '.join(configs.shipped())}: "
+            "the robot's recommended detector)")  # fmt: skip
 
 
 def _add_robot(p: argparse.ArgumentParser, what: str = "the robot") -> None:
@@ -682,7 +703,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     _check_devices(args)
     from jaxslip.detect import registry
 
-    registry.get(args.detector, "--detector")  # before any simulation
+    det = registry.get(args.detector, "--detector")  # before any simulation
+    if args.operating_point == "events":
+        from jaxslip.tune import operating
+
+        operating.grid_fields(det)  # a detector without operating-point fields: exit 2
     out = files.writable_file(args.out, "--out")
     t0 = time.perf_counter()
     source = args.data if args.simulate is None else _simulate_in_process(args, process)
@@ -704,7 +729,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             args.val_fraction, args.split_seed, grid=None if args.no_grid else "default",
             on_step=on_step,
             on_stage=lambda s: bar.set_description(s), devices=args.devices, gait=args.gait,
-            detector=args.detector,
+            detector=args.detector, operating_point=args.operating_point,
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
@@ -712,6 +737,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items()))
     print(f"tuned {m['detector']}: {_format_params(m['params'])}")
     print(summary["outcome"])
+    if summary.get("operating_point"):
+        print(summary["operating_point"])
     if "comparison" in summary:
         for name, r in summary["comparison"]["methods"].items():
             print(f"  {name}: F1 {r['f1'] or 0:.3f}, event recall {r['event_recall'] or 0:.3f}")
