@@ -155,8 +155,10 @@ def test_two_processes_sweep_the_csv_one_process_sweeps(runs):
     assert one[0] == two[0] and len(one) == len(two) == 1 + 4 * 3
     for r1, r2 in zip(one[1:], two[1:], strict=True):
         assert r1[:8] == r2[:8]  # point, parameters, factor, bin, rollouts
-        for a, b in zip(r1[8:], r2[8:], strict=True):  # metrics, 6 significant digits
-            assert (a == b == "") or float(a) == pytest.approx(float(b), rel=1e-5, abs=1e-9)
+        # metrics, 6 significant digits; the pooled calibration sums float32 over two
+        # processes in another order (seen: 53.5 vs 53.4993, 1.3e-5 relative)
+        for a, b in zip(r1[8:], r2[8:], strict=True):
+            assert (a == b == "") or float(a) == pytest.approx(float(b), rel=1e-4, abs=1e-9)
     assert any(float(r[8]) > 0 for r in one[1:] if r[8])  # some F1 above 0
     prov = json.loads((job / "sweep" / "provenance.json").read_text())
     assert [r["device"]["process_count"] for r in prov["runs"]] == [2]  # written once

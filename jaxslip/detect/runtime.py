@@ -171,7 +171,7 @@ def load_config(path: str | os.PathLike) -> Config:
 
     Args:
       path: a config file, or the name of a shipped config (``jaxslip.configs``:
-        ``"hyq"``, ``"go1"``; an existing file of that name wins).
+        ``jaxslip.configs.shipped()``; an existing file of that name wins).
 
     Raises:
       InputError: neither a file nor a shipped config (naming the shipped ones),

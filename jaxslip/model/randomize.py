@@ -302,7 +302,8 @@ def model_fields(ids, model, factors: dict, gravity_mps2: float) -> dict:
     """The MJX model fields one rollout's robot and terrain factors replace.
 
     Args:
-      ids: ``ModelIds`` of the robot (static numpy indices).
+      ids: the robot's trunk, link, foot-geom and dof ids (``simulate._ids``;
+        static numpy indices).
       model: the nominal MJX model.
       factors: the rollout's factors.
       gravity_mps2: the model's gravity magnitude [m/s^2].
@@ -328,8 +329,8 @@ def model_fields(ids, model, factors: dict, gravity_mps2: float) -> dict:
         out["body_ipos"] = ipos
     if "foot_radius_scale" in factors:
         scale = factors["foot_radius_scale"]
-        out["geom_size"] = model.geom_size.at[ids.feet, 0].multiply(scale)
-        out["geom_rbound"] = model.geom_rbound.at[ids.feet].multiply(scale)
+        out["geom_size"] = model.geom_size.at[ids.foot_geoms, 0].multiply(scale)
+        out["geom_rbound"] = model.geom_rbound.at[ids.foot_geoms].multiply(scale)
     if "joint_damping_scale" in factors:
         out["dof_damping"] = model.dof_damping.at[ids.dofs].multiply(factors["joint_damping_scale"])
     gravity = slope_gravity_w(gravity_mps2, factors)

@@ -117,7 +117,6 @@ class _Ids(NamedTuple):
     # for ``randomize.model_fields``:
     trunk: int  # body id of the trunk
     links: np.ndarray  # body ids below the trunk (the legs)
-    feet: np.ndarray  # = foot_geoms
     dofs: np.ndarray  # dof ids of the 12 leg joints, jaxslip order
 
 
@@ -140,7 +139,6 @@ def _ids(robot: Robot) -> _Ids:
         contact_of_foot=phys.mjx_contact_slots(robot),
         trunk=int(trunk),
         links=links,
-        feet=foot_geoms,
         dofs=np.asarray(robot.dof_index, np.int64),
     )
 
