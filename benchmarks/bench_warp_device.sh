@@ -7,6 +7,12 @@
 #   run(carry=[".wp1"],  command="bash benchmarks/bench_warp_device.sh 2")   # warp-lang, part 1/3
 #   run(carry=[".wp2"],  command="bash benchmarks/bench_warp_device.sh 3")   # part 2/3
 #   run(carry=[".wp3"],  command="bash benchmarks/bench_warp_device.sh 4", timeout_s=600)
+#   run(command="bash benchmarks/bench_warp_device.sh 5", timeout_s=600)  # e2e, --physics warp
+#   run(carry=[".base"], command="bash benchmarks/bench_warp_device.sh 6", timeout_s=600)
+#       # e2e, --physics mjx; bench_load.py against .base (a baseline's jaxslip/ package)
+#
+# Stages 5 and 6: benchmarks/e2e.py, 4096 x 10 s simulate + tune + export, one cold run (empty
+# JAX and Warp caches: e2e.py's cache folder holds both) and one warm run each.
 #
 # .whl1: mujoco-3.17.0 (cp312), mujoco_mjx-3.17.0, trimesh-5.2.5 wheels; .wp1-.wp3: the three
 # parts (part_00..02) of warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl (149 MB does not
@@ -44,5 +50,16 @@ case $stage in
   [ -f $OUT/study.npz ] && python3 benchmarks/solver_labels.py $OUT/study.npz --ref mjx \
     --out $OUT/labels.json 2>&1 | tee -a $OUT/log.txt
   ;;
-*) echo "stage 1..4"; exit 2 ;;
+5|6)
+  ok_site
+  [ $stage = 5 ] && phys=warp || phys=mjx
+  [ $phys = warp ] && { python3 -c "import warp" || exit 8; }
+  [ $phys = mjx ] && [ -d .base/jaxslip ] && timeout 150 python3 benchmarks/bench_load.py \
+    --rollouts 2048 --steps 10000 --repeats 2 --against .base --out $OUT/bench_load.json 2>&1 | tail -3
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=0.55
+  [ $phys = mjx ] && limit=420 || limit=570
+  timeout $limit python3 benchmarks/e2e.py --rollouts 4096 --seconds 10 --runs 2 \
+    --logs $OUT/e2e_$phys --out $OUT/e2e_$phys.json -- --physics $phys 2>&1 | tee $OUT/e2e_$phys.txt
+  ;;
+*) echo "stage 1..6"; exit 2 ;;
 esac

@@ -65,6 +65,40 @@ def test_loader_refuses_nan_in_a_valid_rollout_only(synth):
         dataset.from_arrays(bad, DET.inputs, "true", source="synth")
 
 
+def test_torque_contact_is_estimated_for_the_valid_rollouts_chunk_by_chunk(synth):
+    """The load's contact (chunks of the valid rollouts on the device) against the direct one."""
+    import jax
+
+    from jaxslip import data, robots
+    from jaxslip.model import contact as contact_model
+
+    d, _, _, _ = synth
+    arrays = data.load_rollouts(d)
+    n, steps = arrays["valid"].shape[0], arrays["t"].shape[0]
+    rng = np.random.default_rng(4)
+    hyq = robots.load("hyq")
+    arrays["q"] = (hyq.q_nominal + rng.normal(0, 0.1, (n, steps, 12))).astype(np.float32)
+    arrays["qd"] = rng.normal(0, 1.0, (n, steps, 12)).astype(np.float32)
+    arrays["tau"] = rng.normal(0, 8.0, (n, steps, 12)).astype(np.float32)
+    inputs = (*DET.inputs, dataset.RATIO)
+    loaded = dataset.from_arrays(arrays, inputs, "estimated")  # chunks of 4: rows 0-3, 4 6 7
+    ok = arrays["valid"]
+    force, alpha = jax.jit(contact_model.estimate_contact, static_argnums=0)(
+        hyq, *(arrays[k][ok] for k in ("q", "qd", "tau", "gravity_b")), f_min=hyq.contact_f_min_n
+    )
+    contact = loaded.batch.log["contact"]
+    assert 0.05 < contact.mean() < 0.95  # the check below can fail both ways
+    assert np.mean(contact != np.asarray(alpha)) < 1e-4  # a force on F_min may round apart
+    np.testing.assert_allclose(loaded.batch.log[dataset.RATIO],
+                               contact_model.force_ratio(np.asarray(force), hyq.contact_f_min_n),
+                               rtol=2e-6, atol=1e-6)  # fmt: skip
+    arrays["tau"][5, 7, 3] = np.nan  # rollout 5 is invalid: not read
+    dataset.from_arrays(arrays, inputs, "estimated")
+    arrays["tau"][6, 7, 3] = np.inf
+    with pytest.raises(InputError, match="synth: tau: NaN or inf in a valid rollout"):
+        dataset.from_arrays(arrays, inputs, "estimated", source="synth")
+
+
 def test_bucket_sizes_round_up_by_at_most_an_eighth():
     sizes = [tuner.bucket_size(n) for n in range(1, 5000)]
     for n, b in zip(range(1, 5000), sizes, strict=True):

@@ -244,18 +244,21 @@ def estimate_contact(
     return force_b, contact
 
 
-def force_ratio(force_b, f_min: float) -> np.ndarray:
-    """The ratio ||F|| / F_min of estimated GRFs, float64 (the estimator's flag gate, SPEC §3).
+def force_ratio(force_b, f_min: float):
+    """The ratio ||F|| / F_min of estimated GRFs (the estimator's flag gate, SPEC §3).
 
     The readers' ``contact_force_ratio``: the contact estimate is ||F|| > F_min,
     so r > 1 is contact and r in (φ, 1] a foot that carries less than F_min
     (``jaxslip.detect.estimator.flag_gate``).
 
     Args:
-      force_b: (..., 4, 3) estimated ground reaction forces [N] (``estimate_grf``).
+      force_b: (..., 4, 3) estimated ground reaction forces [N] (``estimate_grf``):
+        numpy (a log on the host) or a JAX array (the dataset's chunks, on the device).
       f_min: F_min [N] of the contact estimate.
 
     Returns:
-      (..., 4) float64.
+      (..., 4): float64 numpy for numpy forces; a JAX array of the forces' dtype for JAX ones.
     """
+    if isinstance(force_b, jax.Array):  # traced or on a device: stays there
+        return jnp.linalg.norm(force_b, axis=-1) / f_min
     return np.linalg.norm(np.asarray(force_b, np.float64), axis=-1) / float(f_min)

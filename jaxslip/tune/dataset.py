@@ -8,6 +8,7 @@ fallen, not diverged) are loaded; the invalid ones are counted so that
 reports can say how many were dropped.
 """
 
+import functools
 import os
 from collections.abc import Iterable
 from typing import NamedTuple
@@ -187,8 +188,16 @@ def estimate_contact(
     f_min: float,
     chunk: int | None = None,
     with_ratio: bool = False,
+    rows: np.ndarray | None = None,
+    source: str = "dataset",
 ):
     """Contact α from joint torques (SPEC §3) via ``jaxslip.model.contact``, chunked over rollouts.
+
+    One device program per chunk: the torque inputs of ``chunk`` rollouts go
+    to the device and only α (and the ratio) come back, so the (N, T, 4, 3)
+    forces never reach the host; the same program checks that the inputs are
+    finite. ``rows`` picks the rollouts chunk by chunk (the valid ones), with
+    no host copy of the whole torque arrays.
 
     Args:
       robot: the robot (its chain and gravity).
@@ -198,28 +207,53 @@ def estimate_contact(
       gravity_b: (N, T, 3) gravity direction in B.
       f_min: F_min [N].
       chunk: rollouts per call (default: 4 on the CPU, 256 on an accelerator).
-      with_ratio: also return ||F|| / F_min (``contact.force_ratio``).
+      with_ratio: also return ||F|| / F_min (``contact.force_ratio``, float32).
+      rows: the rollouts to estimate (an index array; None: all N).
+      source: the dataset's name, for the error.
 
     Returns:
-      (N, T, 4) bool; with ``with_ratio``, (contact, (N, T, 4) float32 ratio).
-    """
-    from jaxslip.model import contact as contact_model
+      (M, T, 4) bool for M = len(rows) (or N); with ``with_ratio``,
+      (contact, (M, T, 4) float32 ratio).
 
+    Raises:
+      InputError: NaN or inf in one of the torque inputs of a selected rollout.
+    """
     if chunk is None:
         chunk = 4 if jax.default_backend() == "cpu" else 256
-    fn = jax.jit(contact_model.estimate_contact, static_argnames=("robot", "f_min"))
+    rows = np.arange(q.shape[0]) if rows is None else np.asarray(rows)
+    inputs = {"q": q, "qd": qd, "tau": tau, "gravity_b": gravity_b}
     out, ratio = [], []
-    for i in range(0, q.shape[0], chunk):
-        s = slice(i, i + chunk)
-        force, contact = fn(robot, q[s], qd[s], tau[s], gravity_b[s], f_min=float(f_min))
+    for i in range(0, len(rows), chunk):
+        r = rows[i : i + chunk]
+        part = {k: (v[r[0] : r[-1] + 1] if _consecutive(r) else v[r]) for k, v in inputs.items()}
+        contact, r_f, finite = _contact_chunk(robot, float(f_min), with_ratio, **part)
+        bad = [k for k, ok in zip(inputs, np.asarray(finite), strict=True) if not ok]
+        if bad:
+            raise InputError(source, bad[0], "NaN or inf in a valid rollout")
         out.append(np.asarray(contact))
         if with_ratio:
-            ratio.append(contact_model.force_ratio(force, f_min).astype(np.float32))
-    shape = q.shape[:2] + (4,)
+            ratio.append(np.asarray(r_f))
+    shape = (len(rows), q.shape[1], 4)
     contact = np.concatenate(out, axis=0) if out else np.zeros(shape, bool)
     if not with_ratio:
         return contact
     return contact, np.concatenate(ratio, axis=0) if ratio else np.zeros(shape, np.float32)
+
+
+def _consecutive(rows: np.ndarray) -> bool:
+    """True if ``rows`` is a run of consecutive indices (then a slice, not a copy, reads it)."""
+    return len(rows) > 0 and bool(np.all(np.diff(rows) == 1))
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _contact_chunk(robot, f_min, with_ratio, q, qd, tau, gravity_b):
+    """One chunk of ``estimate_contact``: (α, ratio or None, (4,) all-finite per input)."""
+    from jaxslip.model import contact as contact_model
+
+    force, contact = contact_model.estimate_contact(robot, q, qd, tau, gravity_b, f_min=f_min)
+    ratio = contact_model.force_ratio(force, f_min).astype(jnp.float32) if with_ratio else None
+    finite = jnp.stack([jnp.isfinite(x).all() for x in (q, qd, tau, gravity_b)])
+    return contact, ratio, finite
 
 
 def rollout_factors(arrays: dict) -> dict[str, np.ndarray]:
@@ -289,19 +323,25 @@ def from_arrays(
     _check_shapes(arrays, source, n, t.shape[0])
     if not valid.any():
         raise InputError(source, "valid", f"no valid rollout among {n}")
-    # one copy of the valid rollouts (none if all are), checked after selection
-    if not valid.all():
-        arrays = {k: (v if k == "t" else v[valid]) for k, v in arrays.items()}
-    _check_finite(arrays, source)
     robot = robot_of_manifest(manifest or {}, source)
     if contact_f_min is None:
         contact_f_min = robot.contact_f_min_n
     inputs = tuple(inputs)
+    # the valid rollouts of the arrays kept (none copied if all are valid); the torque inputs
+    # of the contact estimate are read chunk by chunk, never copied whole
+    rows = None if valid.all() else np.flatnonzero(valid)
+    kept = set(_needed(inputs, contact_source, extra_keys)) - set(_CONTACT_KEYS["estimated"])
+    kept |= {k for k in ("rollout_index", "gait", *inputs, *extra_keys) if k in arrays}
+    kept -= {"contact", RATIO}
+    arrays_all = arrays
+    arrays = {k: (arrays_all[k] if rows is None else arrays_all[k][rows]) for k in sorted(kept)}
+    arrays["t"] = t
+    _check_finite(arrays, source)
     ratio = None
     if contact_source == "estimated":
         contact = estimate_contact(
-            robot, arrays["q"], arrays["qd"], arrays["tau"], arrays["gravity_b"], contact_f_min,
-            with_ratio=RATIO in inputs,
+            robot, *(arrays_all[k] for k in _CONTACT_KEYS["estimated"]), contact_f_min,
+            with_ratio=RATIO in inputs, rows=rows, source=source,
         )  # fmt: skip
         if RATIO in inputs:
             contact, ratio = contact
@@ -316,8 +356,8 @@ def from_arrays(
     batch = Batch(
         t=t,
         log=log,
-        stance=arrays["contact_true"].astype(bool),
-        label=arrays["slip_label"].astype(bool),
+        stance=np.asarray(arrays["contact_true"], bool),
+        label=np.asarray(arrays["slip_label"], bool),
     )
     return Loaded(
         batch=batch,
