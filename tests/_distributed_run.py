@@ -24,7 +24,7 @@ import sys
 import time
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-os.environ.setdefault("JAXSLIP_CACHE_DIR", "off")
+os.environ.setdefault("JAXSLIP_CACHE_DIR", "off")  # run by hand; the tests pass theirs
 
 from jaxslip import cli, data, files  # noqa: E402
 

@@ -25,11 +25,12 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from _tune_data import write_dataset  # noqa: E402
 
-from jaxslip import cli, files, generate, robots, sharding  # noqa: E402
+from jaxslip import cli, compile_cache, files, generate, robots, sharding  # noqa: E402
 from jaxslip.detect import core, runtime, thesis  # noqa: E402
 from jaxslip.model import scenarios, simulate  # noqa: E402
 from jaxslip.tune import dataset, loss, sweep, tuner  # noqa: E402
 
+compile_cache.enable()  # the test run's cache (conftest.py passes JAXSLIP_CACHE_DIR on)
 SIM = dict(scenario="random", rollouts=3, seconds=0.06, seed=11, batch=2, chunk_steps=60)
 DET = thesis.DETECTOR
 START = core.make_params(DET, margin_m=0.3, eps_v_percentile=90.0, eps_p=0.004)

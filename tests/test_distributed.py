@@ -4,12 +4,13 @@
 per process), a resume from the state a killed job leaves, ``tune`` and
 ``sweep``, once as a job of two processes on localhost (``--coordinator
 localhost:PORT``, gloo collectives, one CPU device each) and once alone; the
-three processes run at once. The datasets are equal bit for bit (each chunk is
-simulated by one process, on the program one device runs); the tuned config,
-its history and the sweep's CSV equal the one-process run to float32 rounding
-(the job splits the rollout axis over 2 devices). Every subprocess has a
-timeout. The rest (flag checks, chunk ownership, the manifest's wait, merge)
-runs in this process, without a job.
+job starts once the process alone has simulated, so that its simulate loads the
+programs from the test run's compilation cache (``conftest.py``). The datasets
+are equal bit for bit (each chunk is simulated by one process, on the program
+one device runs); the tuned config, its history and the sweep's CSV equal the
+one-process run to float32 rounding (the job splits the rollout axis over 2
+devices). Every subprocess has a timeout. The rest (flag checks, chunk
+ownership, the manifest's wait, merge) runs in this process, without a job.
 """
 
 import csv
@@ -19,6 +20,7 @@ import pathlib
 import socket
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -45,9 +47,17 @@ def runs(tmp_path_factory):
     write_dataset(synth, seed=3, rollouts=8, samples=1000)
     port = str(_free_port())
     path = os.pathsep.join([str(HERE.parent), os.environ.get("PYTHONPATH", "")])
-    env = {**os.environ, "JAX_PLATFORMS": "cpu", "JAXSLIP_CACHE_DIR": "off", "PYTHONPATH": path}
+    # the test run's compilation cache (conftest): the job's simulate loads the programs
+    # the process alone compiled for its simulate
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": path}
     procs = {}
-    for name, extra in (("job", [port, "0"]), ("job1", [port, "1"]), ("alone", [])):
+    for name, extra in (("alone", []), ("job", [port, "0"]), ("job1", [port, "1"])):
+        if name == "job":  # once the process alone has simulated (or ended)
+            t0 = time.monotonic()
+            while not (root / "alone" / "rc_alone.json").exists() and time.monotonic() < t0 + 600:
+                if procs["alone"][0].poll() is not None:
+                    break
+                time.sleep(0.2)
         out = root / ("job" if name.startswith("job") else name)
         out.mkdir(exist_ok=True)
         log = open(root / f"{name}.log", "w")  # closed once the process has ended

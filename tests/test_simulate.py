@@ -362,9 +362,8 @@ def test_dataset_refuses_other_run_in_same_dir(tmp_path, mx):
         generate.generate_dataset(tmp_path, **{**kw, "record": "all"})
 
 
-def test_cli_tune_simulates_in_process(tmp_path, monkeypatch, capsys):
+def test_cli_tune_simulates_in_process(tmp_path, capsys):
     """``jaxslip tune --simulate``: no dataset read; ``--save-data`` writes one."""
-    monkeypatch.setenv("JAXSLIP_CACHE_DIR", "off")
     out = tmp_path / "tuned.json"
     argv = ["tune", "--simulate", "random", "--rollouts", "4", "--seconds", "0.5",
             "--sim-seed", "3", "--sim-batch", "4", "--steps", "2", "--eval-every", "1",
