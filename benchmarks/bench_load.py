@@ -56,7 +56,7 @@ def arrays(n: int, steps: int, invalid: int, seed: int = 0) -> dict:
     return out
 
 
-def one(n: int, steps: int, invalid: int) -> dict:
+def one(n: int, steps: int, invalid: int, contact: str) -> dict:
     """One timed ``from_arrays`` (after one small warm-up call that compiles the contact chunks)."""
     import jax
 
@@ -68,10 +68,10 @@ def one(n: int, steps: int, invalid: int) -> dict:
     manifest = {}  # no robot recorded: robots.DEFAULT (HyQ)
     chunk = 4 if jax.default_backend() == "cpu" else 256
     warm = arrays(min(n, 2 * chunk), steps, 1, seed=1)
-    dataset.from_arrays(warm, inputs, manifest=manifest)  # compiles the full and last chunks
+    dataset.from_arrays(warm, inputs, contact, manifest=manifest)  # compiles the chunk programs
     a = arrays(n, steps, invalid)
     t0 = time.perf_counter()
-    loaded = dataset.from_arrays(a, inputs, manifest=manifest)
+    loaded = dataset.from_arrays(a, inputs, contact, manifest=manifest)
     wall = time.perf_counter() - t0
     return {"load_s": wall, "n_valid": int(loaded.batch.label.shape[0]),
             "backend": jax.default_backend(), "jax": jax.__version__}  # fmt: skip
@@ -83,12 +83,14 @@ def main():
     ap.add_argument("--steps", type=int, default=10000)
     ap.add_argument("--invalid", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--contact", default="estimated", choices=("estimated", "true"),
+                    help="true: no torque contact estimate, the host work alone")  # fmt: skip
     ap.add_argument("--against", default=None, help="baseline checkout (its jaxslip/ is imported)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        print(json.dumps(one(args.rollouts, args.steps, args.invalid)))
+        print(json.dumps(one(args.rollouts, args.steps, args.invalid, args.contact)))
         return
     here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     trees = {"head": here, **({"baseline": os.path.abspath(args.against)} if args.against else {})}
@@ -99,7 +101,7 @@ def main():
             env = {**os.environ, "PYTHONPATH": path}  # the tree first: its jaxslip is imported
             cmd = [sys.executable, os.path.abspath(__file__), "--child",
                    "--rollouts", str(args.rollouts), "--steps", str(args.steps),
-                   "--invalid", str(args.invalid)]  # fmt: skip
+                   "--invalid", str(args.invalid), "--contact", args.contact]  # fmt: skip
             out = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
             if out.returncode:
                 sys.exit(f"{name}: {out.stderr[-2000:]}")
@@ -109,7 +111,8 @@ def main():
     result = {
         "date": time.strftime("%Y-%m-%d %H:%M:%S"), "machine": platform.machine(),
         "cpus": os.cpu_count(), "rollouts": args.rollouts, "steps": args.steps,
-        "invalid": args.invalid, "bytes_per_rollout_step": 428, "runs": runs, "median_s": med,
+        "invalid": args.invalid, "contact": args.contact, "bytes_per_rollout_step": 428,
+        "runs": runs, "median_s": med,
         "head_over_baseline": med["head"] / med["baseline"] if "baseline" in med else None,
     }  # fmt: skip
     print(json.dumps({k: result[k] for k in ("median_s", "head_over_baseline")}))

@@ -10,6 +10,7 @@
 #   run(command="bash benchmarks/bench_warp_device.sh 5", timeout_s=600)  # e2e, --physics warp
 #   run(carry=[".base"], command="bash benchmarks/bench_warp_device.sh 6", timeout_s=600)
 #       # e2e, --physics mjx; bench_load.py against .base (a baseline's jaxslip/ package)
+#   run(command="bash benchmarks/bench_warp_device.sh 7", timeout_s=300)  # op-level profile
 #
 # Stages 5 and 6: benchmarks/e2e.py, 4096 x 10 s simulate + tune + export, one cold run (empty
 # JAX and Warp caches: e2e.py's cache folder holds both) and one warm run each.
@@ -61,5 +62,11 @@ case $stage in
   timeout $limit python3 benchmarks/e2e.py --rollouts 4096 --seconds 10 --runs 2 \
     --logs $OUT/e2e_$phys --out $OUT/e2e_$phys.json -- --physics $phys 2>&1 | tee $OUT/e2e_$phys.txt
   ;;
-*) echo "stage 1..6"; exit 2 ;;
+7)  # where the full rollout's step goes, op by op: XLA's command buffers off (issue 24, item 3)
+  ok_site
+  timeout 280 python3 benchmarks/bench_simulate.py --batches --solvers --solver-batch 8192 \
+    --c-rollouts 0 --profile --no-command-buffers --out $OUT/profile.json 2>&1 \
+    | grep -v "^Module " | tail -40 | tee $OUT/profile.log
+  ;;
+*) echo "stage 1..7"; exit 2 ;;
 esac
