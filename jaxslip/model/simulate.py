@@ -27,8 +27,10 @@ Simulating a scenario into a dataset is ``jaxslip.generate``; nothing here
 writes files.
 """
 
+import concurrent.futures
 import copy
 import functools
+import os
 from typing import NamedTuple
 
 import jax
@@ -586,7 +588,8 @@ def simulate_batch(
     Time runs in chunks of ``chunk_steps`` (one compiled function, reused).
     Each chunk's copy to the host is started as soon as the chunk is
     dispatched, ahead of chunk k + 1, and chunk k's records are written into
-    the output arrays while chunk k + 1 simulates. On the H100 (2026-12-15)
+    the output arrays (field by field, in threads) while chunk k + 1
+    simulates. On the H100 (2026-12-15)
     a 1000-step chunk of 4096 rollouts took 4 s against 2.7 s of simulation,
     as if copy and assembly did not overlap it; this change is not yet
     measured there.
@@ -631,31 +634,36 @@ def simulate_batch(
     out: dict[str, np.ndarray] = {}
     ok_all = np.ones(n, bool)
 
-    def collect(pending):
+    def put(k, v, first, stop):
+        if k not in out:
+            out[k] = np.empty((n, n_steps) + v.shape[2:], v.dtype)
+        out[k][:, first:stop] = v[:n, : stop - first]
+
+    def collect(pending, pool):
         rec, ok, first = pending
-        rec, ok = jax.device_get((rec, ok))
         stop = min(first + chunk_steps, n_steps)
-        for k, v in rec.items():
-            if k not in out:
-                out[k] = np.empty((n, n_steps) + v.shape[2:], v.dtype)
-            out[k][:, first:stop] = v[:n, : stop - first]
-        ok_all[:] &= np.all(ok[:n, : stop - first], axis=1)
+        # field by field in threads (numpy's copies release the GIL): a chunk of 4096
+        # rollouts x 1000 steps is 1.75 GB of fresh host pages to fill
+        for f in [pool.submit(put, k, v, first, stop) for k, v in jax.device_get(rec).items()]:
+            f.result()
+        ok_all[:] &= np.all(np.asarray(ok)[:n, : stop - first], axis=1)
         if on_chunk is not None:
             on_chunk(stop)
 
     pending = None
-    for first in range(0, n_steps, chunk_steps):
-        state, rec, ok = run(robot, mx, params, state, chunk_steps, v_slip, fields)
-        state = sharding.shard_rollouts(state, mesh)
-        # start this chunk's copy to the host now, queued before the next chunk's
-        # kernels, so that collecting it later does not wait for that chunk
-        for leaf in jax.tree.leaves((rec, ok)):
-            leaf.copy_to_host_async()
+    with concurrent.futures.ThreadPoolExecutor(min(8, os.cpu_count() or 1)) as pool:
+        for first in range(0, n_steps, chunk_steps):
+            state, rec, ok = run(robot, mx, params, state, chunk_steps, v_slip, fields)
+            state = sharding.shard_rollouts(state, mesh)
+            # start this chunk's copy to the host now, queued before the next chunk's
+            # kernels, so that collecting it later does not wait for that chunk
+            for leaf in jax.tree.leaves((rec, ok)):
+                leaf.copy_to_host_async()
+            if pending is not None:
+                collect(pending, pool)  # the chunk just dispatched runs meanwhile
+            pending = (rec, ok, first)
         if pending is not None:
-            collect(pending)  # the chunk just dispatched runs meanwhile
-        pending = (rec, ok, first)
-    if pending is not None:
-        collect(pending)
+            collect(pending, pool)
     out["valid"] = ok_all
     out["t"] = np.arange(n_steps) * robot.timestep_s
     return out
