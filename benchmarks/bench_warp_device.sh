@@ -45,7 +45,7 @@ case $stage in
   # Warp allocates beside JAX's pool (bench_physics.py ran with 0.5)
   export XLA_PYTHON_CLIENT_MEM_FRACTION=0.55
   timeout ${T:-470} python3 benchmarks/bench_warp.py --physics warp mjx \
-    --batches 1024 4096 8192 16384 65536 --chunk 200 --repeats 2 --bare 8192 --repro 1024 \
+    --batches ${BATCHES:-1024 4096 8192 16384 65536} --chunk 200 --repeats 2 --bare 8192 --repro 1024 \
     --study 4096 --study-seconds 10 --budget-s ${B:-380} \
     --out $OUT/bench_warp.json --study-out $OUT/study.npz 2>&1 | grep -v "^Module " | tee $OUT/log.txt
   [ -f $OUT/study.npz ] && python3 benchmarks/solver_labels.py $OUT/study.npz --ref mjx \
