@@ -46,7 +46,7 @@ case $stage in
   export XLA_PYTHON_CLIENT_MEM_FRACTION=0.55
   timeout ${T:-470} python3 benchmarks/bench_warp.py --physics warp mjx \
     --batches ${BATCHES:-1024 4096 8192 16384 65536} --chunk 200 --repeats 2 --bare 8192 --repro 1024 \
-    --study 4096 --study-seconds 10 --budget-s ${B:-380} \
+    --study ${STUDY:-4096} --study-seconds 10 --budget-s ${B:-380} \
     --out $OUT/bench_warp.json --study-out $OUT/study.npz 2>&1 | grep -v "^Module " | tee $OUT/log.txt
   [ -f $OUT/study.npz ] && python3 benchmarks/solver_labels.py $OUT/study.npz --ref mjx \
     --out $OUT/labels.json 2>&1 | tee -a $OUT/log.txt
