@@ -245,7 +245,7 @@ def choose(
         "grid": {k: list(v) for k, v in fields.items()},
         "n_points": len(points),
         "n_feasible": n_feasible,
-        "chosen": core.as_floats(det, chosen) | {"point": best},
+        "chosen": {k: core.as_floats(det, chosen)[k] for k in names} | {"point": best},
         "chosen_values": points[best],
         "as_tuned_values": as_tuned,
         "validation": per_group(best),
@@ -253,15 +253,15 @@ def choose(
         "seconds": time.perf_counter() - t0,
         "note": "chosen on the validation rollouts (point 0: as tuned): not held-out numbers",
     }
-    record["chosen"] = {k: record["chosen"][k] for k in (*names, "point")}
     return OperatingPoint(chosen, record)
 
 
+_FA, _R = TARGETS["false_alarms_per_min"], TARGETS["event_recall"]
 _RULES = {
-    "feasible": "highest worst-gait event recall among the points with <= 1 false alarm per "
-    "stance-minute in every gait",
-    "trade-off": "no point has <= 1 false alarm per stance-minute in every gait: least "
-    "shortfall sum_g max(0, 0.95 - recall_g) / 0.05 + max(0, FA_g - 1)",
+    "feasible": f"highest worst-gait event recall among the points with <= {_FA:g} false alarm "
+    "per stance-minute in every gait",
+    "trade-off": f"no point has <= {_FA:g} false alarm per stance-minute in every gait: least "
+    f"shortfall sum_g max(0, {_R:g} - recall_g) / {1 - _R:.2g} + max(0, FA_g - {_FA:g}) / {_FA:g}",
 }
 
 
