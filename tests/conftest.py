@@ -12,6 +12,15 @@ if "JAXSLIP_CACHE_DIR" not in os.environ:
     _CACHE = tempfile.mkdtemp(prefix="jaxslip-test-cache-")
     os.environ["JAXSLIP_CACHE_DIR"] = _CACHE
     atexit.register(shutil.rmtree, _CACHE, ignore_errors=True)
+# The tests' programs are tiny and each compiles once: LLVM's optimisation of the CPU code costs
+# more than it saves. At level 0 the whole run took 13.3 min against 18.8 min (CPU time 24 vs
+# 35 min, 2 cores, 2026-12-17); XLA's own (HLO) passes are unchanged, float32 sums may come out
+# in another order (the frozen tests' float32 tolerances allow for it). The tests pass at both
+# levels; JAXSLIP_TEST_XLA_OPT=default runs them at XLA's default.
+if os.environ.get("JAXSLIP_TEST_XLA_OPT", "0") != "default":
+    _flags = os.environ.get("XLA_FLAGS", "")
+    if "--xla_backend_optimization_level" not in _flags:
+        os.environ["XLA_FLAGS"] = f"{_flags} --xla_backend_optimization_level=0".strip()
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 

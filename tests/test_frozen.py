@@ -33,6 +33,10 @@ EARLY_RULE = {
     if k.startswith("ds/")
 }
 
+# event metrics: counts are exact; the stance minutes and latencies are float32 sums (JAX),
+# whose order is the compiler's (the tests compile at another LLVM level: conftest.py)
+METRICS_RTOL = 1e-6
+
 
 @pytest.fixture(scope="module")
 def ref():
@@ -126,11 +130,11 @@ def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
             0.0,
         )
         got = values(evaluate.metrics_dict(old_rule[1]))
-        np.testing.assert_allclose(got, r(f"{cname}/metrics"), rtol=1e-12, equal_nan=True)
+        np.testing.assert_allclose(got, r(f"{cname}/metrics"), rtol=METRICS_RTOL, equal_nan=True)
         key = f"ds/{name}/{cname}/metrics"
         want = EARLY_RULE.get(key, ref[key])
         got = values(evaluate.evaluate_config(cfg, batch))
-        np.testing.assert_allclose(got, want, rtol=1e-12, equal_nan=True, err_msg=key)
+        np.testing.assert_allclose(got, want, rtol=METRICS_RTOL, equal_nan=True, err_msg=key)
 
     # Focchi's rules through the protocol
     one = focchi.ONE_LEG
@@ -154,7 +158,7 @@ def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
                                r("tuner/eps_v64"), rtol=1e-12)  # fmt: skip
     np.testing.assert_array_equal(loss_mod.hard_flags(det, tb, cal), r("tuner/hard"))
     scale = tuner.signal_scales(det, params, tb)
-    np.testing.assert_allclose(scale, r("tuner/scales"), rtol=1e-6)
+    np.testing.assert_allclose(scale, r("tuner/scales"), rtol=2e-6)
     u = core.to_unconstrained(det, params)
     for kind in loss_mod.LOSSES:
         value, _ = loss_mod.loss(det, u, params, tb, jnp.float32(0.05), scale, kind)
