@@ -21,8 +21,10 @@ import sys
 import time
 
 HERE = pathlib.Path(__file__).resolve().parents[1]
-PROBE = ("import sys, time; t = time.perf_counter(); import jaxslip.detect.runtime; "
-         "print(time.perf_counter() - t, any(m.split('.')[0] == 'mujoco' for m in sys.modules))")
+PROBE = (
+    "import sys, time; t = time.perf_counter(); import jaxslip.detect.runtime; "
+    "print(time.perf_counter() - t, any(m.split('.')[0] == 'mujoco' for m in sys.modules))"
+)
 
 
 def run(tree: pathlib.Path, code: str) -> tuple[float, float, bool]:
@@ -67,10 +69,14 @@ def main() -> None:
         args.out.write_text(json.dumps(res, indent=2) + "\n")
     for name in trees:
         r = res[name]
-        print(f"{name:13s} import {1e3 * r['import_s']:7.1f} ms, "
-              f"process {r['process_wall_s']:.2f} s, imports mujoco: {r['imports_mujoco']}")
-    print(f"ratio (working tree / reference), median of {args.runs} pairs: "
-          f"{res['import_ratio_median']:.2f} (min {min(ratios):.2f}, max {max(ratios):.2f})")
+        print(
+            f"{name:13s} import {1e3 * r['import_s']:7.1f} ms, "
+            f"process {r['process_wall_s']:.2f} s, imports mujoco: {r['imports_mujoco']}"
+        )
+    print(
+        f"ratio (working tree / reference), median of {args.runs} pairs: "
+        f"{res['import_ratio_median']:.2f} (min {min(ratios):.2f}, max {max(ratios):.2f})"
+    )
 
 
 if __name__ == "__main__":

@@ -375,8 +375,10 @@ def main():
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--max-rollouts", type=int, help="first N valid rollouts (smoke tests)")
     ap.add_argument("--tag", default="", help="suffix of the output file name")
-    ap.add_argument("--debounce", help="comma list of debounce values D [s] (default: "
-                    f"{','.join(map(str, DEBOUNCE_S))})")
+    ap.add_argument(
+        "--debounce",
+        help=f"comma list of debounce values D [s] (default: {','.join(map(str, DEBOUNCE_S))})",
+    )
     ap.add_argument("--thresholds", help="comma list of θ_on values [m/s]")
     args = ap.parse_args()
     if args.debounce:

@@ -267,8 +267,11 @@ def _references(tuned, out) -> list:
         (focchi.MULTI_LEG, {"eps": 1.0}, "Focchi multi-leg (eps 1 m/s)"),
     ):
         refs.append(
-            (name, runtime.make_config(det, core.make_params(det, **values), f_min, prov, robot),
-             "config")  # fmt: skip
+            (
+                name,
+                runtime.make_config(det, core.make_params(det, **values), f_min, prov, robot),
+                "config",
+            )  # fmt: skip
         )
     return refs  # fmt: skip
 

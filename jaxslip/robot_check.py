@@ -62,15 +62,19 @@ def describe(robot: Robot, out: Callable[[str], None]) -> None:
         f"{np.array2string(robot.com_nominal_b, precision=4)} m")  # fmt: skip
     out(f"  nominal trunk height {robot.nominal_height_m:.4f} m, leg length (thigh + shank) "
         f"{robot.leg_length_m:.4f} m, foot radius {robot.foot_radius_m:.4f} m")  # fmt: skip
-    out(f"  timestep {robot.timestep_s:g} s, gravity {robot.gravity_mps2:g} m/s^2; "
-        f"the model as prepared: {robot.spec_changes or 'the MJCF as it is'}")
+    out(
+        f"  timestep {robot.timestep_s:g} s, gravity {robot.gravity_mps2:g} m/s^2; "
+        f"the model as prepared: {robot.spec_changes or 'the MJCF as it is'}"
+    )
     from jaxslip.model import gait
 
     feet = gait.nominal_feet_b(robot)
     for i, leg in enumerate(schema.LEGS):
         j = slice(3 * i, 3 * i + 3)
-        limits = ", ".join(f"[{lo:.3g}, {hi:.3g}]" for lo, hi in
-                           zip(robot.joint_lower[j], robot.joint_upper[j], strict=True))
+        limits = ", ".join(
+            f"[{lo:.3g}, {hi:.3g}]"
+            for lo, hi in zip(robot.joint_lower[j], robot.joint_upper[j], strict=True)
+        )
         out(f"  {leg}: joints {', '.join(robot.joint_names[j])}; nominal "
             f"{np.array2string(robot.q_nominal[j], precision=3)} rad; limits {limits}; torque "
             f"{np.array2string(robot.torque_limit_nm[j], precision=3)} Nm; foot "

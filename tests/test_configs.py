@@ -33,8 +33,10 @@ def test_shipped_configs_are_the_robots_estimators_with_provenance():
             m = held["metrics"][gait]
             assert 0.0 < m["f1"] <= 1.0 and m["n_rollouts"] > 0
             assert m["false_alarms_per_min"] >= 0.0 and 0.0 < m["event_recall"] <= 1.0
-        assert held["metrics"]["crawl"]["n_rollouts"] + held["metrics"]["trot"]["n_rollouts"] \
+        assert (
+            held["metrics"]["crawl"]["n_rollouts"] + held["metrics"]["trot"]["n_rollouts"]
             == held["metrics"]["all"]["n_rollouts"]
+        )
     package_data = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
     assert package_data["package-data"]["jaxslip.configs"] == ["*.json"]
 

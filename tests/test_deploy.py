@@ -83,7 +83,9 @@ def test_runtime_runs_with_mujoco_blocked(rollout, config_path, tmp_path):
     measured = {k: rollout[k] for k in MEASURED}
     np.savez(tmp_path / "j.npz", **measured)
     write_csv(tmp_path / "j.csv", measured)
-    script = BLOCK + f"""
+    script = (
+        BLOCK
+        + f"""
 import numpy as np
 from jaxslip import cli, logs
 from jaxslip.detect import runtime
@@ -100,6 +102,7 @@ assert (stream == batch).all()
 assert not [m for m in sys.modules if m.split(".")[0] == "mujoco"]
 print("ok")
 """
+    )
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           timeout=600)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]

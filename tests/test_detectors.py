@@ -233,9 +233,7 @@ def test_missing_input_names_key_and_detector(name, log):
     cfg = runtime.make_config(det, _params(det), 50.0)
     key = det.inputs[-1]
     broken = {k: v for k, v in log.items() if k != key}
-    with pytest.raises(
-        InputError, match=f"log.npz: {key}: missing \\(detector '{name}' needs it"
-    ):
+    with pytest.raises(InputError, match=f"log.npz: {key}: missing \\(detector '{name}' needs it"):
         runtime.detect_log(broken, cfg, source="log.npz")
 
 

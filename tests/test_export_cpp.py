@@ -162,8 +162,11 @@ def test_cpp_flags_equal_python(build, csv_logs, tmp_path, config, log_name):
         ratio = cols("grf_norm") / cfg.contact_f_min
         differ = (ratio > phi) != (log["contact_force_ratio"] > phi)
         if differ.any():
-            warnings.warn(f"{config} on {log_name}: flag gate differs on {differ.sum()} "
-                          "leg-samples; flags compared with the C++ ratio", stacklevel=1)
+            warnings.warn(
+                f"{config} on {log_name}: flag gate differs on {differ.sum()} "
+                "leg-samples; flags compared with the C++ ratio",
+                stacklevel=1,
+            )
             np.testing.assert_allclose(ratio[differ], phi, rtol=1e-12)  # only ties
             log = {**log, "contact_force_ratio": ratio}
         gate_only = (log["contact_force_ratio"] > phi) & ~log["contact"]

@@ -81,8 +81,15 @@ def _bad_cases(foot_log, rng):
         "contact not boolean": ({**foot_log, "contact": foot_log["contact"] * 2}, "contact"),
         "strings": ({**foot_log, "contact": np.array(["a"] * N)}, "contact"),
         "robot not a name": ({**foot_log, "robot": np.zeros(3)}, "robot"),
-        "no contact, bad tau": ({**no_contact, "q": np.zeros((N, 12)), "qd": np.zeros((N, 12)),
-                                 "tau": np.zeros((N, 11))}, "tau"),  # fmt: skip
+        "no contact, bad tau": (
+            {
+                **no_contact,
+                "q": np.zeros((N, 12)),
+                "qd": np.zeros((N, 12)),
+                "tau": np.zeros((N, 11)),
+            },
+            "tau",
+        ),  # fmt: skip
     }
 
 
@@ -102,8 +109,11 @@ def test_npz_bad_inputs(tmp_path, foot_log, rng, case):
 
 @pytest.mark.parametrize(
     "drop, key",
-    [(("foot_vel_b",), "foot_vel_b"), (("contact",), "contact"), (("foot_pos_des_b",),
-                                                                   "foot_pos_des_b")],
+    [
+        (("foot_vel_b",), "foot_vel_b"),
+        (("contact",), "contact"),
+        (("foot_pos_des_b",), "foot_pos_des_b"),
+    ],
 )
 def test_a_log_delivers_what_it_has_and_the_detector_names_what_it_lacks(
     tmp_path, foot_log, drop, key

@@ -60,8 +60,11 @@ def test_choose_reports_what_the_runtime_path_measures(synth):
     op = operating.choose(DET, start, batch, gaits, GRID)
     rec = op.record
     assert rec["n_points"] == 1 + 3 * 2 * 2 and rec["criterion"] == "events"
-    assert rec["as_tuned_values"] == {"threshold_mps": pytest.approx(0.15),
-                                      "min_duration_s": 0.0, "flag_contact_fraction": 1.0}
+    assert rec["as_tuned_values"] == {
+        "threshold_mps": pytest.approx(0.15),
+        "min_duration_s": 0.0,
+        "flag_contact_fraction": 1.0,
+    }
     chosen = rec["chosen_values"]
     th = np.asarray(op.params.threshold_mps)
     assert np.mean(th) == pytest.approx(chosen["threshold_mps"])

@@ -195,9 +195,10 @@ def test_manifest_records_the_robot_and_the_loader_reads_it():
     head = generate.header(GO1, "random", 2, 1.0, 0, 2, 100, 0.05, 1.0, ("q",))
     assert head["robot"]["name"] == "go1" and head["robot"]["digest"] == GO1.digest
     assert head["labels"]["f_contact_min_n"] == GO1.defaults.label_contact_min_n
-    assert head["config"]["random_ranges"]["trot_speed_mps"] == list(
-        GO1.defaults.trot_speed_mps
-    ) or tuple(head["config"]["random_ranges"]["trot_speed_mps"]) == GO1.defaults.trot_speed_mps
+    assert (
+        head["config"]["random_ranges"]["trot_speed_mps"] == list(GO1.defaults.trot_speed_mps)
+        or tuple(head["config"]["random_ranges"]["trot_speed_mps"]) == GO1.defaults.trot_speed_mps
+    )
     assert dataset.robot_of_manifest(json.loads(json.dumps(head))) == GO1
     assert dataset.robot_of_manifest({}) == HYQ  # datasets from before robots: HyQ's
 

@@ -184,8 +184,7 @@ def test_imu_readings_equal_mujoco_sensors():
         mujoco.mj_forward(model, d)
         assert d.ncon > 0
         gyro, acc = simulate.imu_readings(
-            HYQ,
-            jnp.asarray(d.qpos[3:7]), jnp.asarray(d.qvel[3:6]), jnp.asarray(d.qacc[:3])
+            HYQ, jnp.asarray(d.qpos[3:7]), jnp.asarray(d.qvel[3:6]), jnp.asarray(d.qacc[:3])
         )
         np.testing.assert_allclose(gyro, d.sensordata[gyro_adr : gyro_adr + 3], atol=1e-5)
         np.testing.assert_allclose(acc, d.sensordata[acc_adr : acc_adr + 3], atol=1e-4)

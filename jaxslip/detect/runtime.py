@@ -241,8 +241,12 @@ def check_robot(config: Config, log: Mapping[str, Any], source: str, allow: bool
         return
     name = str(np.asarray(log["robot"]))
     if name != config.robot.name:
-        raise InputError(source, "robot", f"the log is of robot {name!r}, the config is tuned "
-                         f"for {config.robot.name!r} (--allow-robot-mismatch runs it anyway)")
+        raise InputError(
+            source,
+            "robot",
+            f"the log is of robot {name!r}, the config is tuned "
+            f"for {config.robot.name!r} (--allow-robot-mismatch runs it anyway)",
+        )
 
 
 def check_dataset_robot(config: Config, robot, source: str, allow: bool = False) -> None:
@@ -253,9 +257,13 @@ def check_dataset_robot(config: Config, robot, source: str, allow: bool = False)
     """
     if allow or config.robot is None or config.robot == robot:
         return
-    raise InputError(source, "robot", f"the dataset is of robot {robot.name!r} (digest "
-                     f"{robot.digest}), the config is tuned for {config.robot.name!r} (digest "
-                     f"{config.robot.digest}); --allow-robot-mismatch runs it anyway")
+    raise InputError(
+        source,
+        "robot",
+        f"the dataset is of robot {robot.name!r} (digest "
+        f"{robot.digest}), the config is tuned for {config.robot.name!r} (digest "
+        f"{config.robot.digest}); --allow-robot-mismatch runs it anyway",
+    )
 
 
 def check_log(det: core.Detector, log: Mapping[str, Any], source: str) -> int:

@@ -814,12 +814,17 @@ def extract_chain(model, joint_ids: list[list[int]], trunk: int, foot_sites: lis
             for b in path:
                 nj = model.body_jntnum[b]
                 if nj != (1 if b == body else 0):
-                    raise InputError(source, field, f"body {model.body(b).name!r} must hold "
-                                     f"{'only joint ' + repr(name) if b == body else 'no joint'}")
+                    raise InputError(
+                        source,
+                        field,
+                        f"body {model.body(b).name!r} must hold "
+                        f"{'only joint ' + repr(name) if b == body else 'no joint'}",
+                    )
             pos, rot = _compose(model, path)
             anchor = model.jnt_pos[j].astype(np.float64)
-            out_pos = pos + rot @ anchor - parent_anchor if anchor.any() or parent_anchor.any() \
-                else pos
+            out_pos = (
+                pos + rot @ anchor - parent_anchor if anchor.any() or parent_anchor.any() else pos
+            )
             out["body_pos"].append(out_pos)
             out["body_rot"].append(rot)
             out["joint_axis"].append(model.jnt_axis[j].astype(np.float64).copy())
@@ -846,8 +851,15 @@ def extract_chain(model, joint_ids: list[list[int]], trunk: int, foot_sites: lis
             out["mass"].append(mass)
             out["com"].append(com - anchor if anchor.any() else com)
             out["inertia"].append(inertia)
-    shapes = {"body_pos": (4, 3, 3), "body_rot": (4, 3, 3, 3), "joint_axis": (4, 3, 3),
-              "foot_pos": (4, 3), "mass": (4, 3), "com": (4, 3, 3), "inertia": (4, 3, 3, 3)}
+    shapes = {
+        "body_pos": (4, 3, 3),
+        "body_rot": (4, 3, 3, 3),
+        "joint_axis": (4, 3, 3),
+        "foot_pos": (4, 3),
+        "mass": (4, 3),
+        "com": (4, 3, 3),
+        "inertia": (4, 3, 3, 3),
+    }
     return Chain(**{k: _readonly(np.asarray(v, np.float64).reshape(shapes[k]))
                     for k, v in out.items()})  # fmt: skip
 
@@ -866,8 +878,11 @@ def _link_inertia(model, body: int, chain_bodies: set) -> tuple[float, np.ndarra
     if len(parts) == 1:  # one body: its own numbers exactly
         r_i = rotations.quat_to_mat(model.body_iquat[body].astype(np.float64))
         inertia = r_i @ np.diag(model.body_inertia[body].astype(np.float64)) @ r_i.T
-        return float(model.body_mass[body]), model.body_ipos[body].astype(np.float64).copy(), \
-            inertia
+        return (
+            float(model.body_mass[body]),
+            model.body_ipos[body].astype(np.float64).copy(),
+            inertia,
+        )
     mass = sum(float(model.body_mass[b]) for b, _, _ in parts)
     coms = [p + r @ model.body_ipos[b] for b, p, r in parts]
     com = sum(float(model.body_mass[b]) * c for (b, _, _), c in zip(parts, coms, strict=True))
@@ -877,8 +892,9 @@ def _link_inertia(model, body: int, chain_bodies: set) -> tuple[float, np.ndarra
         r_i = r @ rotations.quat_to_mat(model.body_iquat[b].astype(np.float64))
         d = c - com
         m = float(model.body_mass[b])
-        inertia += r_i @ np.diag(model.body_inertia[b]) @ r_i.T + m * (d @ d * np.eye(3)
-                                                                       - np.outer(d, d))
+        inertia += r_i @ np.diag(model.body_inertia[b]) @ r_i.T + m * (
+            d @ d * np.eye(3) - np.outer(d, d)
+        )
     return mass, com, inertia
 
 
@@ -971,8 +987,9 @@ def build(spec: dict, source: str) -> Robot:
         r = data.ximat[b].reshape(3, 3)
         d = data.xipos[b] - data.subtree_com[trunk]
         m = float(model.body_mass[b])
-        inertia += r @ np.diag(model.body_inertia[b]) @ r.T + m * (d @ d * np.eye(3)
-                                                                   - np.outer(d, d))
+        inertia += r @ np.diag(model.body_inertia[b]) @ r.T + m * (
+            d @ d * np.eye(3) - np.outer(d, d)
+        )
     mass = float(model.body_mass[1:].sum())
     thigh = np.linalg.norm(chain.body_pos[:, 2], axis=-1)
     shank = np.linalg.norm(chain.foot_pos, axis=-1)

@@ -133,8 +133,11 @@ def tune_dataset(
     """
     det = registry.get(detector, "tune", "detector")
     if operating_point not in operating.OPERATING_POINTS:
-        raise InputError("tune", "operating_point",
-                         f"must be one of {operating.OPERATING_POINTS}, got {operating_point!r}")
+        raise InputError(
+            "tune",
+            "operating_point",
+            f"must be one of {operating.OPERATING_POINTS}, got {operating_point!r}",
+        )
     if operating_point == "events":
         operating.grid_fields(det)  # refuses a detector without one before any work
     stage = on_stage or (lambda _s: None)
