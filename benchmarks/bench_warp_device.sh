@@ -11,6 +11,7 @@
 #   run(carry=[".base"], command="bash benchmarks/bench_warp_device.sh 6", timeout_s=600)
 #       # e2e, --physics mjx; bench_load.py against .base (a baseline's jaxslip/ package)
 #   run(command="bash benchmarks/bench_warp_device.sh 7", timeout_s=300)  # op-level profile
+#   run(carry=[".whl1"], command="T=240 bash benchmarks/bench_warp_device.sh 8")  # 1 + e2e mjx
 #
 # Stages 5 and 6: benchmarks/e2e.py, 4096 x 10 s simulate + tune + export, one cold run (empty
 # JAX and Warp caches: e2e.py's cache folder holds both) and one warm run each.
@@ -68,5 +69,12 @@ case $stage in
     --c-rollouts 0 --profile --no-command-buffers --out $OUT/profile.json 2>&1 \
     | grep -v "^Module " | tail -40 | tee $OUT/profile.log
   ;;
-*) echo "stage 1..7"; exit 2 ;;
+8)  # one call when little device time is left: the wheels (.whl1), then e2e --physics mjx,
+    # cold and warm, cut at ${T:-240} s (e2e.py saves after each run)
+  bash "$0" 1 || exit $?
+  export XLA_PYTHON_CLIENT_MEM_FRACTION=0.55
+  timeout ${T:-240} python3 benchmarks/e2e.py --rollouts 4096 --seconds 10 --runs 2 \
+    --logs $OUT/e2e_mjx --out $OUT/e2e_mjx.json -- --physics mjx 2>&1 | tee $OUT/e2e_mjx.txt
+  ;;
+*) echo "stage 1..8"; exit 2 ;;
 esac
