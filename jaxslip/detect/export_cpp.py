@@ -32,6 +32,7 @@ import numpy as np
 from jaxslip import __version__, files, schema
 from jaxslip.detect import runtime
 from jaxslip.errors import InputError
+from jaxslip.robots import robot as robot_mod
 
 __all__ = ["DRIVER", "EXPORTABLE", "HEADER", "export", "format_chain", "header_source"]
 
@@ -44,16 +45,6 @@ DRIVER = "detect_csv.cpp"
 _TEMPLATES = Path(__file__).with_name("cpp")
 _PLACEHOLDER = "@EXPORTED_CONSTANTS@"
 _VERSION_PLACEHOLDER = "@JAXSLIP_VERSION@"
-# LegChain fields and their shapes (jaxslip.model.kinematics.LegChain), in struct order.
-_CHAIN_SHAPES = {
-    "body_pos": (4, 3, 3),
-    "body_rot": (4, 3, 3, 3),
-    "joint_axis": (4, 3, 3),
-    "foot_pos": (4, 3),
-    "mass": (4, 3),
-    "com": (4, 3, 3),
-    "inertia": (4, 3, 3, 3),
-}
 
 
 def _double(x) -> str:
@@ -98,7 +89,7 @@ def _check_chain(chain) -> dict[str, np.ndarray]:
       InputError: a missing field, wrong shape or non-finite value (naming the field).
     """
     out = {}
-    for name, shape in _CHAIN_SHAPES.items():
+    for name, shape in robot_mod.CHAIN_SHAPES.items():  # the C++ struct order too
         if not hasattr(chain, name):
             raise InputError("chain", name, "missing (a LegChain of numpy arrays is needed)")
         x = np.asarray(getattr(chain, name), np.float64)

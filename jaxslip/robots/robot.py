@@ -91,6 +91,18 @@ class Chain(NamedTuple):
     inertia: np.ndarray
 
 
+# Chain's fields and their shapes, in field order
+CHAIN_SHAPES = {
+    "body_pos": (4, 3, 3),
+    "body_rot": (4, 3, 3, 3),
+    "joint_axis": (4, 3, 3),
+    "foot_pos": (4, 3),
+    "mass": (4, 3),
+    "com": (4, 3, 3),
+    "inertia": (4, 3, 3, 3),
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class Defaults:
     """Per-robot defaults of the simulator, the controller, the gaits and the contact model.
@@ -447,15 +459,6 @@ def _config_robot(text: str) -> Robot:
 
 _CONFIG_FIELDS = ("name", "digest", "joint_names", "gravity_mps2", "foot_radius_m",
                   "contact_f_min_n", "chain")  # fmt: skip
-_CHAIN_SHAPES = {
-    "body_pos": (4, 3, 3),
-    "body_rot": (4, 3, 3, 3),
-    "joint_axis": (4, 3, 3),
-    "foot_pos": (4, 3),
-    "mass": (4, 3),
-    "com": (4, 3, 3),
-    "inertia": (4, 3, 3, 3),
-}
 
 
 def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
@@ -485,7 +488,7 @@ def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
     chain = obj["chain"]
     if not isinstance(chain, dict):
         raise InputError(source, f"{field}.chain", "must be a JSON object")
-    for key, shp in _CHAIN_SHAPES.items():
+    for key, shp in CHAIN_SHAPES.items():
         if key not in chain:
             raise InputError(source, f"{field}.chain.{key}", "missing")
         try:
@@ -495,7 +498,7 @@ def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
         if arr.shape != shp or not np.all(np.isfinite(arr)):
             raise InputError(source, f"{field}.chain.{key}", f"must be finite, shape {shp}")
     for key in chain:
-        if key not in _CHAIN_SHAPES:
+        if key not in CHAIN_SHAPES:
             raise InputError(source, f"{field}.chain.{key}", "unknown field")
     return _config_robot(json.dumps(obj, sort_keys=True))
 
@@ -851,16 +854,7 @@ def extract_chain(model, joint_ids: list[list[int]], trunk: int, foot_sites: lis
             out["mass"].append(mass)
             out["com"].append(com - anchor if anchor.any() else com)
             out["inertia"].append(inertia)
-    shapes = {
-        "body_pos": (4, 3, 3),
-        "body_rot": (4, 3, 3, 3),
-        "joint_axis": (4, 3, 3),
-        "foot_pos": (4, 3),
-        "mass": (4, 3),
-        "com": (4, 3, 3),
-        "inertia": (4, 3, 3, 3),
-    }
-    return Chain(**{k: _readonly(np.asarray(v, np.float64).reshape(shapes[k]))
+    return Chain(**{k: _readonly(np.asarray(v, np.float64).reshape(CHAIN_SHAPES[k]))
                     for k, v in out.items()})  # fmt: skip
 
 
