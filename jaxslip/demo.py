@@ -271,9 +271,9 @@ def _references(tuned, out) -> list:
                 name,
                 runtime.make_config(det, core.make_params(det, **values), f_min, prov, robot),
                 "config",
-            )  # fmt: skip
+            )
         )
-    return refs  # fmt: skip
+    return refs
 
 
 def _shipped_config(robot):
