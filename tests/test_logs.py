@@ -89,7 +89,7 @@ def _bad_cases(foot_log, rng):
                 "tau": np.zeros((N, 11)),
             },
             "tau",
-        ),  # fmt: skip
+        ),
     }
 
 
