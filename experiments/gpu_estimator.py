@@ -141,7 +141,7 @@ def main() -> None:
     choice = []
     for i, d in enumerate(DURATIONS_S):
         row = {"min_duration_s": d, "f1": float(m.f1[i, 0]),
-               "false_alarms_per_min": float(m.false_alarms_per_stance_min[i, 0]),
+               "false_alarms_per_min": float(m.false_alarms_per_min[i, 0]),
                "event_recall": float(m.event_recall[i, 0])}  # fmt: skip
         choice.append(row)
     ok = [r for r in choice if r["false_alarms_per_min"] <= 1.0] or choice

@@ -125,7 +125,7 @@ def metrics(pred, d):
         "f1": clean(pooled.f1)[0],
         "event_recall": clean(pooled.event_recall)[0],
         "flagged_fraction_of_events": clean(pooled.flagged_fraction)[0],
-        "false_alarms_per_stance_min": clean(pooled.false_alarms_per_stance_min)[0],
+        "false_alarms_per_min": clean(pooled.false_alarms_per_min)[0],
         "latency_ms_median": (clean(pooled.latency_median_s)[0] or 0) * 1e3
         if clean(pooled.latency_median_s)[0] is not None
         else None,

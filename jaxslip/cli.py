@@ -205,8 +205,8 @@ def _build_parser() -> argparse.ArgumentParser:
         help="tuned (default): the parameters as gradient tuning leaves them; events: then "
         "choose the detector's operating-point fields (estimator: threshold, debounce, flag "
         "gate) on the validation rollouts, per gait: the highest event recall with <= 1 false "
-        "alarm per stance-minute, else the least shortfall from the targets (recorded in the "
-        "config's provenance)",
+        "alarm per leg-minute (swing included) and an F1 kept >= 0.9 x as tuned, else the "
+        "least shortfall from the targets (recorded in the config's provenance)",
     )
     _add_devices(p)
     _add_processes(p, wait=True)
@@ -646,7 +646,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     topics = logs.RosTopics(args.joint_states_topic, args.joint_states_des_topic, args.imu_topic)
     notes = []
     log = logs.read_log(args.log, topics=topics, robot=robot,
-                        contact_f_min=config.contact_f_min, notes=notes)  # fmt: skip
+                        contact_f_min=config.contact_model, notes=notes)  # fmt: skip
     runtime.check_robot(config, log, args.log, args.allow_robot_mismatch)
     for note in notes:
         print(f"{args.log}: note: {note}")

@@ -1,9 +1,13 @@
 """Detection metrics (SPEC §9) and slip-event extraction (SPEC §8), jit-able.
 
+A robot sees every flag, in stance and in swing, so every metric is taken over
+**all samples** of a leg (those marked ``valid``: padding and a tuning window's
+burn-in are not); the simulator's true contact only splits the report.
 Definitions, per leg and pooled over legs (and over any leading rollout axes):
 
-* sample level, over stance samples only: precision TP/(TP+FP), recall
-  TP/(TP+FN), F1 (NaN where a denominator is 0), against the per-step labels;
+* sample level: precision TP/(TP+FP), recall TP/(TP+FN), F1 (NaN where a
+  denominator is 0), against the per-step labels; a flag in true swing is a
+  false positive (a label is only ever in true stance);
 * events: maximal runs of the label after gap merging and minimum-duration
   filtering (``slip_events``);
 * event recall: fraction of events the flag detects (``event_detection``, the
@@ -15,9 +19,14 @@ Definitions, per leg and pooled over legs (and over any leading rollout axes):
 * detection latency: event start → the detecting rise [s] (negative for an
   early detection), median and 95th percentile over detected events;
 * flagged fraction: flagged samples / samples of each event, averaged over events;
-* false alarms per stance-minute: flag rises at stance samples outside any
-  event that are not an event's early detection (re-rises after an event
-  included: a robot reacts to each), per minute of stance outside events.
+* false alarms per leg-minute of walking: every flag rise outside any event
+  that is not an event's early detection (re-rises after an event included: a
+  robot reacts to each), in stance or in swing, per minute of valid samples;
+  reported split into stance and swing alarms (by the true contact at the
+  rise). A rise during a labelled slip shorter than an event's minimum
+  duration is a "short-slip detection", counted apart, neither an alarm nor an
+  event. (Before 2026-12-23 alarms counted in true stance only, per
+  stance-minute outside events: ``false_alarms_per_stance_min``.)
 
 Time is uniformly sampled with interval ``dt`` here (simulated rollouts).
 """
@@ -181,18 +190,22 @@ class _StreamCounts(NamedTuple):
     tp: jax.Array
     fp: jax.Array
     fn: jax.Array
+    fp_swing: jax.Array  # flagged samples in true swing
     n_events: jax.Array
     n_detected: jax.Array
     latency_s: jax.Array  # (T,) at detected event starts, NaN elsewhere
     flagged_fraction: jax.Array  # (T,) at event starts, NaN elsewhere
-    false_alarms: jax.Array
-    stance_outside_s: jax.Array
+    alarms_stance: jax.Array
+    alarms_swing: jax.Array
+    short_slip: jax.Array
+    walking_s: jax.Array
 
 
-def _stream_counts(pred, label, stance, dt, merge_gap_s, min_duration_s,
+def _stream_counts(pred, label, stance, valid, dt, merge_gap_s, min_duration_s,
                    early_s=EARLY_S) -> _StreamCounts:  # fmt: skip
-    """Counts and per-event values of one leg's (T,) stream."""
-    pred, label, stance = (jnp.asarray(x, bool) for x in (pred, label, stance))
+    """Counts and per-event values of one leg's (T,) stream, over its ``valid`` samples."""
+    pred, label, stance, valid = (jnp.asarray(x, bool) for x in (pred, label, stance, valid))
+    pred = pred & valid
     n = pred.shape[0]
     idx = jnp.arange(n)
     d = event_detection(pred, label, dt, merge_gap_s, min_duration_s, early_s)
@@ -201,33 +214,40 @@ def _stream_counts(pred, label, stance, dt, merge_gap_s, min_duration_s,
     end_c = jnp.clip(end, 0, n - 1)
     flagged = flagged_cum[end_c] - jnp.where(idx > 0, flagged_cum[jnp.maximum(idx - 1, 0)], 0)
     fraction = jnp.where(is_start, flagged / (end_c - idx + 1), jnp.nan)
-    outside = stance & ~events
+    short = d.outside_rise & label & valid  # a rise in a slip too short to be an event
+    alarm = d.outside_rise & ~short & valid
     return _StreamCounts(
-        tp=jnp.sum(stance & pred & label),
-        fp=jnp.sum(stance & pred & ~label),
-        fn=jnp.sum(stance & ~pred & label),
-        n_events=jnp.sum(is_start),
-        n_detected=jnp.sum(d.detected),
-        latency_s=d.latency_s,
-        flagged_fraction=fraction,
-        false_alarms=jnp.sum(d.outside_rise & stance),
-        stance_outside_s=jnp.sum(outside) * dt,
+        tp=jnp.sum(pred & label),
+        fp=jnp.sum(pred & ~label),
+        fn=jnp.sum(valid & ~pred & label),
+        fp_swing=jnp.sum(pred & ~stance),
+        n_events=jnp.sum(is_start & valid),
+        n_detected=jnp.sum(d.detected & valid),
+        latency_s=jnp.where(valid, d.latency_s, jnp.nan),
+        flagged_fraction=jnp.where(valid, fraction, jnp.nan),
+        alarms_stance=jnp.sum(alarm & stance),
+        alarms_swing=jnp.sum(alarm & ~stance),
+        short_slip=jnp.sum(short),
+        walking_s=jnp.sum(valid) * dt,
     )
 
 
 class Metrics(NamedTuple):
-    """Detection metrics (SPEC §9); each field is (4,) per leg or () pooled.
+    """Detection metrics (SPEC §9) over all samples; each field is (4,) per leg or () pooled.
 
     Attributes:
-      precision, recall, f1: sample level over stance samples (NaN if undefined).
+      precision, recall, f1: sample level over all samples (NaN if undefined).
       event_recall: detected events / events (NaN if no event).
       n_events: number of events.
       latency_median_s, latency_p95_s: event start → detecting rise [s], negative for
         early detections (NaN if none detected).
       flagged_fraction: mean over events of the flagged fraction of the event.
-      false_alarms_per_stance_min: rises in stance outside events, early detections
-        excepted, per stance-minute outside events.
-      tp, fp, fn: stance sample counts.
+      false_alarms_per_min: rises outside events, early detections and short-slip
+        detections excepted, in stance or swing, per leg-minute of walking.
+      false_alarms_stance_per_min, false_alarms_swing_per_min: its two parts.
+      short_slip_detections: rises in labelled slips shorter than an event (count).
+      swing_flag_fraction: flagged samples in true swing / flagged samples.
+      tp, fp, fn: sample counts.
     """
 
     precision: jax.Array
@@ -238,7 +258,11 @@ class Metrics(NamedTuple):
     latency_median_s: jax.Array
     latency_p95_s: jax.Array
     flagged_fraction: jax.Array
-    false_alarms_per_stance_min: jax.Array
+    false_alarms_per_min: jax.Array
+    false_alarms_stance_per_min: jax.Array
+    false_alarms_swing_per_min: jax.Array
+    short_slip_detections: jax.Array
+    swing_flag_fraction: jax.Array
     tp: jax.Array
     fp: jax.Array
     fn: jax.Array
@@ -251,25 +275,30 @@ def _ratio(num, den):
 
 def _summarise(c: _StreamCounts, axes: tuple[int, ...]) -> Metrics:
     """Sums counts over the leading ``axes``; pools per-event values over them and time."""
-    tp, fp, fn = (jnp.sum(x, axis=axes) for x in (c.tp, c.fp, c.fn))
+    tot = lambda x: jnp.sum(x, axis=axes)  # noqa: E731
+    tp, fp, fn = tot(c.tp), tot(c.fp), tot(c.fn)
     precision, recall = _ratio(tp, tp + fp), _ratio(tp, tp + fn)
     f1 = _ratio(2 * tp, 2 * tp + fp + fn)
-    n_events = jnp.sum(c.n_events, axis=axes)
+    n_events = tot(c.n_events)
     keep = c.tp.shape[: c.tp.ndim - len(axes)]  # ``axes`` are the leading ones
     lat = c.latency_s.reshape(keep + (-1,))
     frac = c.flagged_fraction.reshape(keep + (-1,))
+    minutes = tot(c.walking_s) / 60.0
+    stance_fa, swing_fa = tot(c.alarms_stance), tot(c.alarms_swing)
     return Metrics(
         precision=precision,
         recall=recall,
         f1=f1,
-        event_recall=_ratio(jnp.sum(c.n_detected, axis=axes), n_events),
+        event_recall=_ratio(tot(c.n_detected), n_events),
         n_events=n_events,
         latency_median_s=jnp.nanmedian(lat, axis=-1),
         latency_p95_s=jnp.nanpercentile(lat, 95.0, axis=-1),
         flagged_fraction=jnp.nanmean(frac, axis=-1),
-        false_alarms_per_stance_min=_ratio(
-            jnp.sum(c.false_alarms, axis=axes), jnp.sum(c.stance_outside_s, axis=axes) / 60.0
-        ),
+        false_alarms_per_min=_ratio(stance_fa + swing_fa, minutes),
+        false_alarms_stance_per_min=_ratio(stance_fa, minutes),
+        false_alarms_swing_per_min=_ratio(swing_fa, minutes),
+        short_slip_detections=tot(c.short_slip),
+        swing_flag_fraction=_ratio(tot(c.fp_swing), tp + fp),
         tp=tp,
         fp=fp,
         fn=fn,
@@ -284,32 +313,60 @@ def detection_metrics(
     merge_gap_s: float = MERGE_GAP_S,
     min_duration_s: float = MIN_DURATION_S,
     early_s: float = EARLY_S,
+    valid: jax.Array | None = None,
 ) -> tuple[Metrics, Metrics]:
     """SPEC §9 metrics of slip flags against ground-truth labels, per leg and pooled.
 
     Args:
       pred: (..., T, 4) bool detector flags (leading axes: rollouts).
       label: (..., T, 4) bool per-step ground-truth slip labels.
-      stance: (..., T, 4) bool stance mask (e.g. the true contact) over which
-        the sample-level metrics and false alarms are counted.
+      stance: (..., T, 4) bool true contact: splits false alarms into stance
+        and swing ones (it hides no sample: every valid sample counts).
       dt: sample interval [s].
       merge_gap_s: gaps in the labels shorter than this are merged [s] (``slip_events``).
       min_duration_s: events shorter than this are dropped [s] (``slip_events``).
       early_s: a rise at most this long before an event that stays up into it
         detects the event (``event_detection``) [s].
+      valid: (..., T, 4) bool (broadcast), the samples that count (padding and
+        warm-up excluded); None: all.
 
     Returns:
       (per_leg, pooled): ``Metrics`` with (4,) fields pooled over rollouts, and
       with () fields pooled over rollouts and legs.
     """
     pred, label, stance = (jnp.asarray(x, bool) for x in (pred, label, stance))
-    flat = [x.reshape((-1,) + x.shape[-2:]) for x in (pred, label, stance)]  # (N, T, 4)
+    valid = jnp.ones_like(pred) if valid is None else jnp.broadcast_to(valid, pred.shape)
+    flat = [x.reshape((-1,) + x.shape[-2:]) for x in (pred, label, stance, valid)]  # (N, T, 4)
 
-    def stream(p, lab, s):
-        return _stream_counts(p, lab, s, dt, merge_gap_s, min_duration_s, early_s)
+    def stream(p, lab, s, v):
+        return _stream_counts(p, lab, s, v, dt, merge_gap_s, min_duration_s, early_s)
 
     # Leg-major results: counts (4, N), per-sample values (4, N, T).
-    per_stream = jax.vmap(jax.vmap(stream), in_axes=(2, 2, 2))(*flat)
+    per_stream = jax.vmap(jax.vmap(stream), in_axes=(2, 2, 2, 2))(*flat)
     per_leg = _summarise(per_stream, axes=(1,))
     pooled = _summarise(per_stream, axes=(0, 1))
     return per_leg, pooled
+
+
+def contact_agreement(contact: jax.Array, truth: jax.Array, valid: jax.Array | None = None):
+    """The contact estimate's agreement with true contact, in stance and in swing (SPEC §9).
+
+    Args:
+      contact: (..., T, 4) bool estimated contact (the detector's α).
+      truth: (..., T, 4) bool true contact.
+      valid: (..., T, 4) bool samples that count (broadcast); None: all.
+
+    Returns:
+      (stance, swing): the share of true-stance samples estimated in contact and
+      of true-swing samples estimated in swing, each (4,) per leg and () pooled
+      as a dict ``{"per_leg": (...), "pooled": (...)}``.
+    """
+    contact, truth = jnp.asarray(contact, bool), jnp.asarray(truth, bool)
+    valid = jnp.ones_like(truth) if valid is None else jnp.broadcast_to(valid, truth.shape)
+    axes = tuple(range(truth.ndim - 1))
+    hit_st, n_st = contact & truth & valid, truth & valid
+    hit_sw, n_sw = ~contact & ~truth & valid, ~truth & valid
+    per_leg = (_ratio(jnp.sum(hit_st, axes), jnp.sum(n_st, axes)),
+               _ratio(jnp.sum(hit_sw, axes), jnp.sum(n_sw, axes)))  # fmt: skip
+    pooled = (_ratio(jnp.sum(hit_st), jnp.sum(n_st)), _ratio(jnp.sum(hit_sw), jnp.sum(n_sw)))
+    return {"per_leg": per_leg, "pooled": pooled}

@@ -108,7 +108,11 @@ def metrics_dict(m: metrics.Metrics, index=None) -> dict:
         "event_recall": _clean(get(m.event_recall)),
         "latency_ms_median": _clean(1e3 * get(m.latency_median_s)),
         "latency_ms_p95": _clean(1e3 * get(m.latency_p95_s)),
-        "false_alarms_per_min": _clean(get(m.false_alarms_per_stance_min)),
+        "false_alarms_per_min": _clean(get(m.false_alarms_per_min)),
+        "false_alarms_stance_per_min": _clean(get(m.false_alarms_stance_per_min)),
+        "false_alarms_swing_per_min": _clean(get(m.false_alarms_swing_per_min)),
+        "short_slip_detections": int(get(m.short_slip_detections)),
+        "swing_flag_fraction": _clean(get(m.swing_flag_fraction)),
         "flagged_fraction": _clean(get(m.flagged_fraction)),
         "n_events": int(get(m.n_events)),
         "tp": int(get(m.tp)),
@@ -130,9 +134,20 @@ def flag_metrics(flags: np.ndarray, batch: Batch) -> dict:
         x = np.asarray(x, bool)
         return np.concatenate([x, np.zeros((size - n,) + x.shape[1:], bool)])
 
-    per_leg, pooled = _detection_metrics(pad(flags), pad(batch.label), pad(batch.stance), dt)
+    valid = pad(np.ones(flags.shape, bool) if batch.valid is None else batch.valid)
+    per_leg, pooled = _detection_metrics(pad(flags), pad(batch.label), pad(batch.stance), dt,
+                                         valid=valid)  # fmt: skip
     out = metrics_dict(pooled)
     out["per_leg"] = {leg: metrics_dict(per_leg, i) for i, leg in enumerate(LEGS)}
+    if "contact" in batch.log:  # SPEC §9: the contact estimate against true contact
+        agree = metrics.contact_agreement(batch.log["contact"], batch.stance, batch.valid)
+        stance, swing = agree["pooled"]
+        out["contact_agreement"] = {"stance": _clean(stance), "swing": _clean(swing)}
+        for i, leg in enumerate(LEGS):
+            out["per_leg"][leg]["contact_agreement"] = {
+                "stance": _clean(agree["per_leg"][0][i]),
+                "swing": _clean(agree["per_leg"][1][i]),
+            }
     return out
 
 

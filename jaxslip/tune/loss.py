@@ -12,8 +12,9 @@ rollouts:
 3. its soft flags at relative temperature T (``det.flags`` with
    T · ``det.soft_scales``: one relative T fits comparisons of different
    units; at T → 0 they tend to the hard flags, tested);
-4. a loss over stance samples (true contact), where positives are rare
-   (slips are a few % of stance samples): soft-F1 (1 − 2 Σ sy / (Σ s + Σ y))
+4. a loss over every sample a robot sees (SPEC §9: swing included, a flag in
+   true swing is a false positive; ``Batch.valid``), where positives are rare
+   (slips are a few % of the samples): soft-F1 (1 − 2 Σ sy / (Σ s + Σ y))
    or class-weighted binary cross-entropy (positive weight n_neg / n_pos).
 
 Arrays: N rollouts, T samples, 4 legs (LF, RF, LH, RH).
@@ -26,14 +27,14 @@ import jax.numpy as jnp
 from jax import lax
 
 from jaxslip.detect import core
-from jaxslip.tune.dataset import Batch
+from jaxslip.tune.dataset import Batch, counted
 
 LOSSES = ("soft_f1", "weighted_ce")
 _EPS = 1e-6
 
 
 def soft_f1_loss(flags: jax.Array, label: jax.Array, stance: jax.Array) -> jax.Array:
-    """1 − soft-F1 over stance samples: 1 − 2 Σ s y / (Σ s + Σ y) (s soft flag, y label).
+    """1 − soft-F1 over the samples ``stance`` marks: 1 − 2 Σ s y / (Σ s + Σ y) (s soft, y label).
 
     With hard flags it is exactly 1 − F1 (SPEC §9), so it weighs the rare
     positives as F1 does.
@@ -45,9 +46,9 @@ def soft_f1_loss(flags: jax.Array, label: jax.Array, stance: jax.Array) -> jax.A
 
 
 def weighted_ce_loss(flags: jax.Array, label: jax.Array, stance: jax.Array) -> jax.Array:
-    """Class-weighted binary cross-entropy over stance samples, positives weighted n_neg/n_pos.
+    """Class-weighted binary cross-entropy over the marked samples, positives weighted n_neg/n_pos.
 
-    −(1/n) Σ [w y log s + (1 − y) log(1 − s)], n stance samples, w = n_neg / n_pos.
+    −(1/n) Σ [w y log s + (1 − y) log(1 − s)], n marked samples, w = n_neg / n_pos.
     """
     w = jnp.asarray(stance, flags.dtype)
     y = jnp.asarray(label, flags.dtype) * w
@@ -60,7 +61,10 @@ def weighted_ce_loss(flags: jax.Array, label: jax.Array, stance: jax.Array) -> j
 
 
 def flag_loss(kind: str, flags: jax.Array, label: jax.Array, stance: jax.Array) -> jax.Array:
-    """The loss ``kind`` (``LOSSES``) of (soft) flags against the labels over stance samples."""
+    """The loss ``kind`` (``LOSSES``) of (soft) flags against the labels over the marked samples.
+
+    ``stance`` is the mask of samples that count: ``dataset.counted`` (every valid sample).
+    """
     fn = soft_f1_loss if kind == "soft_f1" else weighted_ce_loss
     return fn(flags, label, stance)
 
@@ -120,10 +124,10 @@ def window_batch(batch: Batch, carries, rollout, window, length: int, burn: int)
 
     ``window`` counts from 0 for the window starting at sample ``length``
     (``window_carries``). The first ``burn`` samples of each window are left
-    out of the stance mask, so the loss does not see the warm start settle.
+    out of the ``valid`` mask, so the loss does not see the warm start settle.
 
     Returns:
-      (Batch with t (B, L), log (B, L, ...), stance and label (B, L, 4); carry (B, ...)).
+      (Batch with t (B, L), log (B, L, ...), stance, label and valid (B, L, 4); carry (B, ...)).
     """
     start = (window + 1) * length
 
@@ -135,9 +139,10 @@ def window_batch(batch: Batch, carries, rollout, window, length: int, burn: int)
     t_all = jnp.asarray(batch.t)
     t = jax.vmap(lambda s: lax.dynamic_slice_in_dim(t_all, s, length))(start)
     keep = (jnp.arange(length) >= burn)[None, :, None]
-    stance = pick(jnp.asarray(batch.stance), rollout, start) & keep
+    stance = pick(jnp.asarray(batch.stance), rollout, start)
+    valid = pick(jnp.asarray(counted(batch)), rollout, start) & keep
     carry = jax.tree.map(lambda c: c[rollout, window], carries)
-    return Batch(t, log, stance, pick(jnp.asarray(batch.label), rollout, start)), carry
+    return Batch(t, log, stance, pick(jnp.asarray(batch.label), rollout, start), valid), carry
 
 
 def loss(
@@ -179,4 +184,4 @@ def loss(
         sig = jax.vmap(one)(dict(batch.log), batch.t, carry)
     params = det.calibrate(sig, params)
     flags = core.batch_flags(det, sig, params, temperatures)
-    return flag_loss(kind, flags, batch.label, batch.stance), params
+    return flag_loss(kind, flags, batch.label, counted(batch)), params

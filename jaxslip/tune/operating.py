@@ -7,9 +7,13 @@ events. ``choose`` therefore sets the fields of the detector's
 §11) on the validation rollouts by the event-level metrics of SPEC §9, per
 gait (the targets hold in each gait):
 
-1. targets: at most FA* = 1 false alarm per stance-minute and event recall
-   R* = 0.95 (``TARGETS``);
-2. *feasible* points have FA_g ≤ FA* in every gait g of the validation set.
+1. targets: at most FA* = 1 false alarm per leg-minute of walking (SPEC §9:
+   stance and swing alarms, every sample) and event recall R* = 0.95
+   (``TARGETS``);
+2. *feasible* points have FA_g ≤ FA* in every gait g of the validation set,
+   and a sample F1_g that has not collapsed: F1_g ≥ 0.9 F1_g of the as-tuned
+   parameters (``F1_KEEP``; on a user's robot an F1 0.396 point was once
+   called feasible).
    Among them the point of highest worst-gait event recall min_g R_g wins
    (maximise event recall subject to the false-alarm target);
 3. without a feasible point, the best trade-off: the least shortfall
@@ -17,7 +21,7 @@ gait (the targets hold in each gait):
        Σ_g  max(0, R* − R_g) / (1 − R*)  +  max(0, FA_g − FA*) / FA*,
 
    five points of event recall weighing as much as one false alarm per
-   stance-minute over the target;
+   leg-minute over the target;
 4. ties (exact, on the validation counts): the higher mean R_g, then the
    higher mean sample F1_g, then the fewer mean FA_g, then the earlier point:
    the as-tuned parameters first, then grid order.
@@ -44,13 +48,15 @@ from jax import lax
 
 from jaxslip.detect import core, metrics
 from jaxslip.errors import InputError
-from jaxslip.tune import evaluate
+from jaxslip.tune import dataset, evaluate
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.dataset import Batch
 from jaxslip.tune.tuner import to_float64
 
 #: SPEC §9 targets of issue 21, per gait.
 TARGETS = {"false_alarms_per_min": 1.0, "event_recall": 0.95}
+#: A feasible point keeps at least this share of the as-tuned point's sample F1, per gait.
+F1_KEEP = 0.9
 #: ``jaxslip tune --operating-point``: as gradient tuning left it, or ``choose``.
 OPERATING_POINTS = ("tuned", "events")
 BLOCK = 8  # grid points per vmapped block
@@ -123,7 +129,8 @@ def _nan_to(x, fill):
 def rank(recall: np.ndarray, false_alarms: np.ndarray, f1: np.ndarray) -> tuple[int, str, int]:
     """The criterion of the module docstring on (P, G) metrics (P points, G gaits).
 
-    NaN recall (a gait without events) does not bound it; NaN false alarms (no
+    Point 0 is the as-tuned one (the F1 reference of ``F1_KEEP``). NaN recall (a
+    gait without events) does not bound it; NaN false alarms (no
     stance outside events) count as 0; NaN F1 as 0.
 
     Returns:
@@ -141,7 +148,8 @@ def rank(recall: np.ndarray, false_alarms: np.ndarray, f1: np.ndarray) -> tuple[
     fa = _nan_to(false_alarms, 0.0)
     f1_mean = np.mean(_nan_to(f1, 0.0), axis=1)
     fa_mean = np.mean(fa, axis=1)
-    feasible = np.all(fa <= fa_t, axis=1)
+    f1 = _nan_to(f1, 0.0)
+    feasible = np.all(fa <= fa_t, axis=1) & np.all(f1 >= F1_KEEP * f1[:1], axis=1)
     order = np.arange(recall.shape[0])
     if feasible.any():
         primary, rule = -r_min, "feasible"
@@ -157,7 +165,7 @@ def rank(recall: np.ndarray, false_alarms: np.ndarray, f1: np.ndarray) -> tuple[
 
 
 @jax.jit(static_argnames=("det", "dt"))
-def _block_metrics(det: core.Detector, sig, params, label, stance, masks, dt):
+def _block_metrics(det: core.Detector, sig, params, label, stance, valid, masks, dt):
     """SPEC §9 metrics (B points × G gait groups) of stacked parameters on fixed signals."""
 
     def one(p):
@@ -165,7 +173,7 @@ def _block_metrics(det: core.Detector, sig, params, label, stance, masks, dt):
 
         def group(mask):
             keep = mask[:, None, None]
-            _, pooled = metrics.detection_metrics(flags & keep, label & keep, stance & keep, dt)
+            _, pooled = metrics.detection_metrics(flags, label, stance, dt, valid=keep & valid)
             return pooled
 
         return lax.map(group, masks)
@@ -219,15 +227,16 @@ def choose(
         base = core.astype(params, jnp.float64)
         sig = jax.jit(loss_mod.signals, static_argnums=0)(det, b64, base)
         label, stance = jnp.asarray(b64.label), jnp.asarray(b64.stance)
+        valid = jnp.asarray(dataset.counted(b64))
         parts = []
         for start in range(0, len(points), block):
             chunk = [params_at(det, base, p) for p in points[start : start + block]]
             chunk += [chunk[-1]] * (block - len(chunk))  # one compiled shape
             stacked = jax.tree.map(lambda *x: jnp.stack(x), *chunk)
-            m = _block_metrics(det, sig, stacked, label, stance, jnp.asarray(masks), dt)
+            m = _block_metrics(det, sig, stacked, label, stance, valid, jnp.asarray(masks), dt)
             parts.append(jax.tree.map(np.asarray, m))
     m = jax.tree.map(lambda *x: np.concatenate(x)[: len(points)], *parts)
-    best, rule, n_feasible = rank(m.event_recall, m.false_alarms_per_stance_min, m.f1)
+    best, rule, n_feasible = rank(m.event_recall, m.false_alarms_per_min, m.f1)
 
     def per_group(i):
         out = {}
@@ -259,8 +268,9 @@ def choose(
 _FA, _R = TARGETS["false_alarms_per_min"], TARGETS["event_recall"]
 _RULES = {
     "feasible": f"highest worst-gait event recall among the points with <= {_FA:g} false alarm "
-    "per stance-minute in every gait",
-    "trade-off": f"no point has <= {_FA:g} false alarm per stance-minute in every gait: least "
+    f"per leg-minute and F1 >= {F1_KEEP:g} x as tuned in every gait",
+    "trade-off": f"no point has <= {_FA:g} false alarm per leg-minute and F1 >= {F1_KEEP:g} x "
+    "as tuned in every gait: least "
     f"shortfall sum_g max(0, {_R:g} - recall_g) / {1 - _R:.2g} + max(0, FA_g - {_FA:g}) / {_FA:g}",
 }
 
@@ -269,7 +279,7 @@ def summary(record: dict) -> str:
     """One line of a ``choose`` record: the chosen values and the validation numbers."""
     values = ", ".join(f"{k} {v:.4g}" for k, v in record["chosen_values"].items())
     gaits = "; ".join(
-        f"{g}: event recall {_fmt(m['event_recall'])}, false alarms/stance-min "
+        f"{g}: event recall {_fmt(m['event_recall'])}, false alarms/leg-min "
         f"{_fmt(m['false_alarms_per_min'])}, F1 {_fmt(m['f1'])}"
         for g, m in record["validation"].items()
     )  # fmt: skip

@@ -183,7 +183,8 @@ def _point_metrics(point, inputs: _BlockInputs, det, names, dt, mode, same):
 
     def one_bin(mask):
         keep = mask[:, None, None]
-        _, pooled = metrics.detection_metrics(flags & keep, ev.label & keep, ev.stance & keep, dt)
+        valid = keep & dataset.counted(ev)
+        _, pooled = metrics.detection_metrics(flags, ev.label, ev.stance, dt, valid=valid)
         return pooled
 
     return jax.lax.map(one_bin, inputs.bin_masks)
@@ -296,7 +297,7 @@ def _rows(points, first, m: metrics.Metrics, bins) -> list[list[str]]:
                 "event_recall": arr["event_recall"][g, b],
                 "latency_ms_median": 1e3 * arr["latency_median_s"][g, b],
                 "latency_ms_p95": 1e3 * arr["latency_p95_s"][g, b],
-                "false_alarms_per_min": arr["false_alarms_per_stance_min"][g, b],
+                "false_alarms_per_min": arr["false_alarms_per_min"][g, b],
                 "flagged_fraction": arr["flagged_fraction"][g, b],
             }
             rows.append(

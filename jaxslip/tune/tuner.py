@@ -47,6 +47,7 @@ import optax
 from jaxslip import sharding
 from jaxslip.detect import core, runtime
 from jaxslip.detect import metrics as metrics_mod
+from jaxslip.tune import dataset
 from jaxslip.tune import loss as loss_mod
 from jaxslip.tune.dataset import Batch, sample_interval
 from jaxslip.tune.dataset import pad as pad_rollouts  # the rollout-axis helpers: dataset's
@@ -257,8 +258,9 @@ def bucket_size(n: int) -> int:
 
 def take_jax(batch: Batch, index) -> Batch:
     """``dataset.take`` inside jit (an index array of rollouts)."""
+    valid = None if batch.valid is None else batch.valid[index]
     return Batch(batch.t, {k: v[index] for k, v in batch.log.items()},
-                 batch.stance[index], batch.label[index])  # fmt: skip
+                 batch.stance[index], batch.label[index], valid)  # fmt: skip
 
 
 @jax.jit(static_argnames=("det", "length"))
@@ -287,7 +289,8 @@ def calibrate(det: core.Detector, params, batch: Batch, mesh: sharding.Mesh | No
 def _hard_counts(det: core.Detector, params, batch: Batch, dt, mesh=None) -> metrics_mod.Metrics:
     batch = split(batch, mesh)
     flags = loss_mod.hard_flags(det, batch, params)
-    return metrics_mod.detection_metrics(flags, batch.label, batch.stance, dt)[1]
+    return metrics_mod.detection_metrics(flags, batch.label, batch.stance, dt,
+                                         valid=batch.valid)[1]  # fmt: skip
 
 
 def hard_metrics(
@@ -307,7 +310,7 @@ def _soft_loss(det: core.Detector, params, batch: Batch, temperature, scale, kin
     batch = split(batch, mesh)
     temps = temperature * scale
     flags = core.batch_flags(det, loss_mod.signals(det, batch, params, temps), params, temps)
-    return loss_mod.flag_loss(kind, flags, batch.label, batch.stance)
+    return loss_mod.flag_loss(kind, flags, batch.label, dataset.counted(batch))
 
 
 def validation_loss(
@@ -342,7 +345,7 @@ def soft_hard_agreement(
     Both use ``params`` calibrated on ``batch``.
 
     Returns:
-      ``disagree_fraction``: stance samples where round(soft) ≠ hard;
+      ``disagree_fraction``: samples where round(soft) ≠ hard;
       ``soft_f1`` and ``hard_f1`` (soft F1 = 1 − soft-F1 loss).
     """
 
@@ -354,7 +357,7 @@ def soft_hard_agreement(
         soft_sig = loss_mod.signals(det, batch, params, temps)
         soft = core.batch_flags(det, soft_sig, params, temps)
         hard = core.batch_flags(det, sig, params)
-        stance = batch.stance
+        stance = dataset.counted(batch)  # every sample (SPEC §9)
         disagree = jnp.sum(((soft > 0.5) != hard) & stance) / jnp.maximum(jnp.sum(stance), 1)
         soft_f1 = 1.0 - loss_mod.soft_f1_loss(soft, batch.label, stance)
         hard_f1 = 1.0 - loss_mod.soft_f1_loss(hard.astype(soft.dtype), batch.label, stance)
@@ -543,7 +546,7 @@ def to_float64(batch: Batch) -> Batch:
     """The batch's float inputs as float64 numpy arrays (the runtime's precision)."""
     log = {k: (np.asarray(v, bool) if k == "contact" else np.asarray(v, np.float64))
            for k, v in batch.log.items()}  # fmt: skip
-    return Batch(np.asarray(batch.t, np.float64), log, batch.stance, batch.label)
+    return Batch(np.asarray(batch.t, np.float64), log, batch.stance, batch.label, batch.valid)
 
 
 def calibrate_float64(det: core.Detector, params, train: Batch):
