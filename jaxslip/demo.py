@@ -110,9 +110,9 @@ def _detection_png(d: dict, config, index: int) -> bytes:
     log = {k: d[k][index] for k in (
         "foot_pos_b", "foot_vel_b", "foot_pos_des_b", "foot_vel_des_b")}  # fmt: skip
     log["t"] = d["t"]
-    _, est = contact_mod.estimate_contact(
-        config.robot, d["q"][index], d["qd"][index], d["tau"][index], d["gravity_b"][index],
-        config.contact_f_min,
+    est, _ = contact_mod.estimate_log(
+        config.robot, config.contact_model,
+        {"t": d["t"], **{k: d[k][index] for k in ("q", "qd", "tau", "gravity_b")}},
     )  # fmt: skip
     log["contact"] = np.asarray(est)
     for key in config.det.inputs:
@@ -238,7 +238,7 @@ def _references(tuned, out) -> list:
     """(name, config, --eps-v-mode) of the methods the held-out table compares with."""
     from jaxslip.detect import core, estimator, focchi, runtime, thesis
 
-    f_min, robot = tuned.contact_f_min, tuned.robot
+    f_min, robot = tuned.contact_model, tuned.robot
     prov = {"tool": "jaxslip demo"}
     untuned = core.make_params(estimator.DETECTOR, **estimator.UNTUNED)
     refs = [

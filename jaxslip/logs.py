@@ -185,8 +185,9 @@ def normalize_log(
       robot: the ``jaxslip.robots.Robot`` whose kinematics and contact model turn
         joint-level arrays into foot level (a config's robot needs no MuJoCo);
         None: ``robots.DEFAULT``, loaded only if needed.
-      contact_f_min: F_min [N] when contact is estimated from ``tau``; None: the
-        robot's default.
+      contact_f_min: the contact model when contact is estimated from ``tau``: F_min
+        [N] of the quasi-static estimate, or ``model.contact.ContactParams`` of the
+        dynamic one (a config's ``Config.contact_model``); None: the robot's F_min.
       notes: a list to which what was estimated rather than read is appended.
 
     Returns:
@@ -237,7 +238,15 @@ def normalize_log(
     elif ORIENTATION_KEY in out:
         out["gravity_b"] = -rotations.quat_to_mat(out[ORIENTATION_KEY])[:, 2, :]
         notes.append("gravity_b: from the attitude estimate base_quat_w")
-    elif "imu_acc_b" in out:
+    elif "imu_acc_b" in out and "imu_gyro_b" in out:  # an attitude filter, gyro + accelerometer
+        from jaxslip.estimate import attitude
+
+        out["gravity_b"] = attitude.gravity_from_imu(t, out["imu_gyro_b"], out["imu_acc_b"])
+        notes.append(f"gravity_b: not in the log; estimated by an attitude filter from the gyro "
+                     f"and the accelerometer (jaxslip.estimate.attitude: a "
+                     f"{attitude.ACC_TIME_CONSTANT_S:g} s accelerometer correction, off where its "
+                     f"norm is {attitude.ACC_ZERO_WEIGHT_MPS2:g} m/s² or more from g)")  # fmt: skip
+    elif "imu_acc_b" in out:  # no gyro: the accelerometer alone
         out["gravity_b"] = gravity_from_accelerometer(t, out["imu_acc_b"])
         notes.append(f"gravity_b: not in the log; estimated from the accelerometer "
                      f"({GRAVITY_FROM_ACC_S:g} s low-pass of the specific force)")  # fmt: skip
@@ -246,13 +255,22 @@ def normalize_log(
     if "contact" in raw:
         out["contact"] = _bool_array(raw, "contact", n, source)
     elif all(k in out for k in ("q", "qd", "tau")):
-        rb = _robot(robot)
-        f_min = rb.contact_f_min_n if contact_f_min is None else contact_f_min
-        out["grf_b"], out["contact"] = _estimate_contact(out, out.get("gravity_b"), f_min, rb)
         from jaxslip.model import contact
 
-        out["contact_force_ratio"] = contact.force_ratio(out["grf_b"], f_min)
-        notes.append(f"contact: estimated from the joint torques (F_min {f_min:g} N)")
+        rb = _robot(robot)
+        f_min = rb.contact_f_min_n if contact_f_min is None else contact_f_min
+        if isinstance(f_min, contact.ContactParams):  # SPEC §3's dynamic estimate
+            normal, height, out["contact"] = _dynamic_contact(out, f_min, rb)
+            out["contact_normal_n"] = normal
+            low = height < float(f_min.height_max_m)  # contact.gate_ratio, in float64
+            out["contact_force_ratio"] = np.where(low, normal, 0.0) / float(f_min.f_on_n)
+            planned = " and the planned stance" if "stance_planned" in out else ""
+            notes.append(f"contact: estimated from the leg dynamics, foot height{planned} "
+                         f"(touch-down {float(f_min.f_on_n):g} N)")  # fmt: skip
+        else:
+            out["grf_b"], out["contact"] = _estimate_contact(out, out.get("gravity_b"), f_min, rb)
+            out["contact_force_ratio"] = contact.force_ratio(out["grf_b"], f_min)
+            notes.append(f"contact: estimated from the joint torques (F_min {f_min:g} N)")
     return out
 
 
@@ -285,13 +303,17 @@ def _jitted(robot):
     def estimate(q, qd, tau, gravity_b, f_min):
         return contact.estimate_contact(robot, q, qd, tau, gravity_b, f_min)
 
-    return jax.jit(feet), jax.jit(estimate, static_argnames=("f_min",))
+    def dynamic(log, params):
+        contact_b, normal, height, _ = contact.dynamic_contact(robot, params, log)
+        return normal, height, contact_b
+
+    return jax.jit(feet), jax.jit(estimate, static_argnames=("f_min",)), jax.jit(dynamic)
 
 
 def _feet_from_joints(arrays: dict, keys: list[str], robot) -> dict[str, np.ndarray]:
     import jax
 
-    feet, _ = _jitted(robot)
+    feet = _jitted(robot)[0]
     out = {}
     with jax.enable_x64(True):
         for q_key, qd_key, pos_key, vel_key in (("q", "qd", "foot_pos_b", "foot_vel_b"),
@@ -308,10 +330,21 @@ def _feet_from_joints(arrays: dict, keys: list[str], robot) -> dict[str, np.ndar
     return out
 
 
+def _dynamic_contact(arrays: dict, params, robot):
+    """(normal force [N], foot height [m], contact bool), (T, 4) each: ``dynamic_contact``."""
+    import jax
+
+    keys = ("t", "q", "qd", "tau", "gravity_b", "stance_planned")
+    with jax.enable_x64(True):
+        log = {k: np.asarray(arrays[k], np.float64) for k in keys if k in arrays}
+        normal, height, contact = _jitted(robot)[2](log, tuple(np.float64(p) for p in params))
+        return np.asarray(normal), np.asarray(height), np.asarray(contact, bool)
+
+
 def _estimate_contact(arrays: dict, gravity_b, f_min: float, robot):
     import jax
 
-    _, estimate = _jitted(robot)
+    estimate = _jitted(robot)[1]
     with jax.enable_x64(True):
         force, contact = estimate(
             arrays["q"], arrays["qd"], arrays["tau"], gravity_b, f_min=float(f_min)

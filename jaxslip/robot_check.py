@@ -38,6 +38,10 @@ LIMITS = {
     "trot_angle_p99_deg": 2.0,  # trot |roll|, |pitch| 99th percentile after the ramp
     "speed_rel": 0.3,  # |forward travel / time - command| / command after the ramp
     "false_labels": 0.001,  # slip labels on non-slippery ground / contact samples
+    # contact estimate (SPEC §3, the robot's default ``contact.default_contact_params``)
+    # against the simulator's contact, after the ramp (issue 29's targets)
+    "contact_stance": 0.99,  # share of true-stance samples estimated in contact
+    "contact_swing": 0.97,  # share of true-swing samples estimated in swing
 }
 
 
@@ -150,7 +154,7 @@ def walk(robot: Robot, seconds: float, seed: int = 0) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from jaxslip.model import contact, scenarios, simulate
+    from jaxslip.model import scenarios, simulate
 
     d = robot.defaults
     crawl_v = float(np.mean(d.crawl_speed_mps))
@@ -166,10 +170,29 @@ def walk(robot: Robot, seconds: float, seed: int = 0) -> dict:
     mx = simulate.make_model(robot)
     out = simulate.simulate_batch(robot, mx, params, keys, n_steps, chunk_steps=n_steps,
                                   fields=fields)  # fmt: skip
-    est = jax.jit(lambda q, qd, tau, g: contact.estimate_contact(robot, q, qd, tau, g))
-    out["contact_est"] = np.asarray(est(out["q"], out["qd"], out["tau"], out["gravity_b"])[1])
+    out["contact_est"] = estimate_contact(robot, out)
     out["speed_cmd"] = np.array([0.0, crawl_v, trot_v])
     return out
+
+
+def estimate_contact(robot: Robot, walked: dict, contact_model=None) -> np.ndarray:
+    """(3, T, 4) contact estimate of ``walk``'s rollouts (SPEC §3; default model: the robot's)."""
+    import jax
+
+    from jaxslip.model import contact
+
+    model = contact.default_contact_params(robot) if contact_model is None else contact_model
+    t = np.arange(walked["q"].shape[1]) * robot.timestep_s
+    log = {"t": t, **{k: walked[k] for k in ("q", "qd", "tau", "gravity_b")}}
+    return np.asarray(jax.jit(lambda x: contact.estimate_log(robot, model, x)[0])(log))
+
+
+def contact_agreement(contact_est: np.ndarray, contact_true: np.ndarray) -> tuple[float, float]:
+    """(share of true-stance samples estimated in contact, of true-swing ones in swing)."""
+    est, true = np.asarray(contact_est, bool), np.asarray(contact_true, bool)
+    stance = (est & true).sum() / max(true.sum(), 1)
+    swing = (~est & ~true).sum() / max((~true).sum(), 1)
+    return float(stance), float(swing)
 
 
 def check(spec, seconds: float = 4.0, walk_too: bool = True, out=print, *, walk=None) -> bool:
@@ -201,10 +224,13 @@ def check(spec, seconds: float = 4.0, walk_too: bool = True, out=print, *, walk=
     return not rep.failed
 
 
-def _walk_checks(robot: Robot, seconds: float, rep: _Report) -> None:
+def _walk_checks(robot: Robot, seconds: float, rep: _Report, walked: dict | None = None,
+                 contact_model=None) -> None:  # fmt: skip
     from jaxslip.model import gait
 
-    r = walk(robot, seconds)
+    r = walk(robot, seconds) if walked is None else walked
+    if contact_model is not None:
+        r = {**r, "contact_est": estimate_contact(robot, r, contact_model)}
     dt = robot.timestep_s
     lim = LIMITS
     n_stand = int(round(STAND_S / dt))
@@ -224,7 +250,7 @@ def _walk_checks(robot: Robot, seconds: float, rep: _Report) -> None:
         f"{'upright' if valid[0] else 'FELL'}; trunk {h:.3f} m (nominal "
         f"{robot.nominal_height_m:.3f}); |roll|,|pitch| <= {ang:.2f} deg; normal forces "
         f"{fz:.1f} N for m g {weight:.1f} N; contact estimate sees all four feet in "
-        f"{100 * all4:.1f} % of samples (F_min {robot.contact_f_min_n:.3g} N)",
+        f"{100 * all4:.1f} % of samples",
     )  # fmt: skip
     after = slice(int(round((gait.STAND_S + gait.RAMP_S) / dt)), None)
     for k, name in ((1, "crawl"), (2, "trot")):
@@ -240,6 +266,14 @@ def _walk_checks(robot: Robot, seconds: float, rep: _Report) -> None:
             false <= lim["false_labels"])  # fmt: skip
         if name == "trot":
             ok = ok and a99 <= lim["trot_angle_p99_deg"]
+        stance, swing = contact_agreement(r["contact_est"][k, after], contact)
+        rep.result(
+            f"{name} contact",
+            stance >= lim["contact_stance"] and swing >= lim["contact_swing"],
+            f"the contact estimate agrees with the simulator's in {100 * stance:.2f} % of "
+            f"stance samples (pass >= {100 * lim['contact_stance']:g}) and {100 * swing:.2f} % "
+            f"of swing samples (pass >= {100 * lim['contact_swing']:g})",
+        )  # fmt: skip
         rep.result(
             name,
             ok,
@@ -252,4 +286,12 @@ def _walk_checks(robot: Robot, seconds: float, rep: _Report) -> None:
         rep.result("finite", False, "the simulation diverged (NaN)")
 
 
-__all__ = ["LIMITS", "check", "describe", "kinematics_error", "walk"]
+__all__ = [
+    "LIMITS",
+    "check",
+    "contact_agreement",
+    "describe",
+    "estimate_contact",
+    "kinematics_error",
+    "walk",
+]

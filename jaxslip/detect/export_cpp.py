@@ -120,8 +120,26 @@ def format_chain(chain) -> str:
     return "{\n" + ",\n".join(rows) + "}"
 
 
-def _robot_model(chain, gravity_mps2: float, f_min_n: float) -> str:
-    """``kRobotModel``: chain, joint skews, gravity, F_min and the GRF solve's constants."""
+def _contact_model(params, robot) -> str:
+    """``ContactModel`` of the config's dynamic contact estimate (None: quasi-static)."""
+    from jaxslip.model import contact
+
+    if params is None:
+        zeros = _array(np.zeros(schema.NUM_JOINTS))
+        return "{false, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, " + ", ".join([zeros] * 3) + "}"
+    rc = 1.0 / (2.0 * math.pi * float(params.cutoff_hz))  # as contact._lowpass_gain
+    terms = [np.nan_to_num(np.asarray(getattr(robot, f"joint_{k}"), np.float64))
+             for k in robot_mod.JOINT_TERMS]  # fmt: skip
+    values = [params.f_on_n, params.f_off_n, params.height_max_m, rc, params.bias_time_s,
+              params.f_learn_n, contact.FRICTION_SPEED_RADPS,
+              contact.STANCE_HEIGHT_TIME_S]  # fmt: skip
+    return ("{true, " + ", ".join(_double(float(v)) for v in values) + ", "
+            + ", ".join(_array(x) for x in terms) + "}")  # fmt: skip
+
+
+def _robot_model(chain, gravity_mps2: float, f_min_n: float, contact_params=None,
+                 robot=None) -> str:  # fmt: skip
+    """``kRobotModel``: chain, joint skews, gravity, F_min, the GRF solve's constants, contact."""
     from jaxslip.model import contact  # the solve's singularity threshold, one place
 
     k, k2 = _joint_skews(_check_chain(chain)["joint_axis"])
@@ -134,7 +152,8 @@ def _robot_model(chain, gravity_mps2: float, f_min_n: float) -> str:
         f"    /* gravity_mps2 */ {_double(gravity_mps2)},\n"
         f"    /* contact_f_min_n */ {_double(f_min_n)},\n"
         f"    /* grf_rcond */ {_double(contact._RCOND)},\n"
-        f"    /* grf_sqrt_eps */ {_double(sqrt_eps)}}};"
+        f"    /* grf_sqrt_eps */ {_double(sqrt_eps)},\n"
+        f"    /* contact */ {_contact_model(contact_params, robot)}}};"
     )
 
 
@@ -230,7 +249,7 @@ def _constants_block(config, chain, gravity_mps2: float, foot_radius_m: float | 
         "/// Foot sphere radius [m] of the robot, for reference: the detectors use the foot",
         "/// centres as logged, as the Python detectors do (nullopt: not given at export).",
         f"inline constexpr std::optional<double> kFootRadiusM = {radius};",
-        _robot_model(chain, gravity_mps2, config.contact_f_min),
+        _robot_model(chain, gravity_mps2, config.contact_f_min, config.contact, config.robot),
         _PARAMS[config.detector](stream),
     ])  # fmt: skip
 

@@ -40,7 +40,8 @@ from jaxslip.schema import NUM_LEGS
 SCHEMA_VERSION = 2
 SCHEMA_VERSIONS = (1, 2)
 CALIBRATIONS = ("config", "log")
-_FIELDS = ("schema_version", "detector", "params", "contact_f_min", "provenance", "robot")
+_FIELDS = ("schema_version", "detector", "params", "contact_f_min", "contact", "provenance",
+           "robot")  # fmt: skip
 _FIELDS_V1 = ("schema_version", *(p.name for p in thesis.FIELDS), "contact_f_min", "provenance")
 
 
@@ -56,6 +57,9 @@ class Config:
       robot: the robot it was tuned for (a runtime ``jaxslip.robots.Robot``: name,
         digest, joint names, chain); None for a config written before robots
         were recorded (then the caller chooses the robot).
+      contact: the dynamic contact estimate's ``model.contact.ContactParams``
+        (SPEC §3: full leg dynamics, foot height, hysteresis), or None: the
+        quasi-static ||F|| > ``contact_f_min`` of configs before 2026-12-23.
     """
 
     detector: str
@@ -63,6 +67,12 @@ class Config:
     contact_f_min: float
     provenance: dict = field(default_factory=dict)
     robot: Any = None
+    contact: Any = None
+
+    @property
+    def contact_model(self):
+        """What the contact estimate takes: the ``ContactParams``, or F_min [N] (quasi-static)."""
+        return self.contact if self.contact is not None else self.contact_f_min
 
     @property
     def det(self) -> core.Detector:
@@ -78,9 +88,43 @@ class Config:
             "contact_f_min": self.contact_f_min,
             "provenance": self.provenance,
         }
+        if self.contact is not None:
+            obj["contact"] = contact_to_json(self.contact)
         if self.robot is not None:
             obj["robot"] = self.robot.to_config()
         return obj
+
+
+def contact_to_json(params) -> dict[str, float]:
+    """A ``ContactParams`` as the config's ``contact`` object."""
+    return {k: float(v) for k, v in params._asdict().items()}
+
+
+def _contact_from_json(obj: Any, source: str, robot):
+    """The config's ``contact`` object as ``ContactParams`` (every field checked)."""
+    from jaxslip.model.contact import CONTACT_FIELDS, ContactParams
+
+    if not isinstance(obj, dict):
+        raise InputError(source, "contact", "must be a JSON object")
+    for key in obj:
+        if key not in CONTACT_FIELDS:
+            raise InputError(source, f"contact.{key}", "unknown field")
+    values = {}
+    for key in CONTACT_FIELDS:
+        if key not in obj:
+            raise InputError(source, f"contact.{key}", "missing")
+        low = 1.0 if key == "planned_gain" else 0.0
+        p = core.Param(key, "", 1.0, low=low, low_open=key != "planned_gain")
+        values[key] = core._number(obj[key], source, f"contact.{key}", p)
+    if values["f_off_n"] > values["f_on_n"]:
+        raise InputError(source, "contact.f_off_n", f"must be <= contact.f_on_n "
+                         f"({values['f_on_n']:g}), got {values['f_off_n']:g}")  # fmt: skip
+    if robot is None or not np.all(np.isfinite(robot.joint_damping)):
+        raise InputError(
+            source, "robot.joints",
+            "missing: the dynamic contact estimate (contact) needs the robot's joint terms",
+        )  # fmt: skip
+    return ContactParams(**values)
 
 
 def make_config(
@@ -96,13 +140,18 @@ def make_config(
       InputError: a value the runtime would not accept (e.g. a calibrated
         threshold that is not finite because a leg never touched the ground).
     """
+    from jaxslip.model.contact import ContactParams
+
+    contact = contact_f_min if isinstance(contact_f_min, ContactParams) else None
     obj = {
         "schema_version": SCHEMA_VERSION,
         "detector": det.name,
         "params": core.as_floats(det, params),
-        "contact_f_min": float(contact_f_min),
+        "contact_f_min": float(contact.f_on_n if contact is not None else contact_f_min),
         "provenance": provenance or {},
     }
+    if contact is not None:
+        obj["contact"] = contact_to_json(contact)
     if robot is not None:
         obj["robot"] = robot.to_config()
     return validate_config(obj, f"{det.name} config")
@@ -163,7 +212,8 @@ def validate_config(obj: Any, source: str = "config") -> Config:
         raise InputError(source, "params", "missing")
     params = core.params_from_json(det, obj["params"], source)
     robot = robot_mod.from_config(obj["robot"], source) if "robot" in obj else None
-    return Config(det.name, params, *_common(obj, source), robot)
+    contact = _contact_from_json(obj["contact"], source, robot) if "contact" in obj else None
+    return Config(det.name, params, *_common(obj, source), robot, contact)
 
 
 def load_config(path: str | os.PathLike) -> Config:

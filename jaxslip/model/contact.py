@@ -17,14 +17,26 @@ All functions are pure, jit- and vmap-able, and accept any leading batch
 shape. Constants are cast to the dtype of ``q``.
 """
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from jaxslip.model.kinematics import solve3
 from jaxslip.robots.robot import Chain, Robot
 
-__all__ = ["estimate_contact", "estimate_grf", "leg_bias_torques"]
+__all__ = [
+    "ContactParams",
+    "default_contact_params",
+    "dynamic_contact",
+    "estimate_contact",
+    "estimate_grf",
+    "estimate_log",
+    "gate_ratio",
+    "leg_bias_torques",
+]
 
 #: Gravity direction in B on level ground with the trunk level.
 GRAVITY_DIRECTION_LEVEL = (0.0, 0.0, -1.0)
@@ -48,28 +60,39 @@ def _rotation(axis: jax.Array, angle: jax.Array) -> jax.Array:
 
 
 def _leg_terms(
-    q_leg: jax.Array, qd_leg: jax.Array, gravity_b: jax.Array, leg: Chain
+    q_leg: jax.Array,
+    qd_leg: jax.Array,
+    gravity_b: jax.Array,
+    leg: Chain,
+    qdd_leg: jax.Array | None = None,
+    omega_b: jax.Array | None = None,
 ) -> tuple[jax.Array, jax.Array]:
-    """Bias torques and foot Jacobian of one leg, trunk fixed, zero qdd.
+    """Inverse-dynamics torques and foot Jacobian of one leg, everything in B.
 
-    A recursive Newton-Euler pass over the 3-link chain, everything in B. The
-    trunk is fixed; gravity enters as an upward acceleration -g of the base.
+    A recursive Newton-Euler pass over the 3-link chain. The trunk's linear
+    acceleration minus gravity enters as the base's acceleration ``-gravity_b``
+    (pass the specific force f = a - g to account for a moving trunk), its
+    angular velocity as ``omega_b`` (the gyro; None: 0, the trunk fixed).
 
     Args:
       q_leg: (3,) joint angles HAA, HFE, KFE [rad].
       qd_leg: (3,) joint velocities [rad/s].
-      gravity_b: (3,) gravitational acceleration in B [m/s^2].
+      gravity_b: (3,) gravitational acceleration in B [m/s^2], or minus the
+        trunk's specific force.
       leg: one leg's slice of ``robot.chain`` (no leading leg axis).
+      qdd_leg: (3,) joint accelerations [rad/s^2]; None: zero (quasi-static, SPEC §3).
+      omega_b: (3,) trunk angular velocity in B [rad/s]; None: zero.
 
     Returns:
-      (h (3,) [Nm], J (3, 3) [m/rad]): the torques that hold the leg at zero
-      joint acceleration, and the foot Jacobian d x_f^b / d q_leg.
+      (tau (3,) [Nm], J (3, 3) [m/rad], foot (3,) [m]): M(q) qdd + h(q, qd) of
+      the links (no armature), the torques that give the leg the acceleration
+      qdd; the foot Jacobian d x_f^b / d q_leg; the foot position x_f^b.
     """
     cross = jnp.cross
     dtype = q_leg.dtype
     rot = jnp.eye(3, dtype=dtype)
     origin = jnp.zeros(3, dtype=dtype)
-    omega = jnp.zeros(3, dtype=dtype)
+    omega = jnp.zeros(3, dtype=dtype) if omega_b is None else omega_b
     omega_dot = jnp.zeros(3, dtype=dtype)
     acc = -gravity_b  # linear acceleration of the current link's origin
     links = []
@@ -80,7 +103,9 @@ def _leg_terms(
         rot = rot @ leg.body_rot[k] @ _rotation(leg.joint_axis[k], q_leg[k])
         axis = rot @ leg.joint_axis[k]
         omega_rel = axis * qd_leg[k]
-        omega_dot = omega_dot + cross(omega, omega_rel)  # qdd = 0
+        omega_dot = omega_dot + cross(omega, omega_rel)
+        if qdd_leg is not None:
+            omega_dot = omega_dot + axis * qdd_leg[k]
         omega = omega + omega_rel
         com = rot @ leg.com[k]  # from the link origin
         acc_com = acc + cross(omega_dot, com) + cross(omega, cross(omega, com))
@@ -101,7 +126,7 @@ def _leg_terms(
         p_child = origin
         tau[k] = axis @ n_child
         jac_cols[k] = cross(axis, foot - origin)  # revolute joint
-    return jnp.stack(tau), jnp.stack(jac_cols, axis=-1)
+    return jnp.stack(tau), jnp.stack(jac_cols, axis=-1), foot
 
 
 def _prepare(robot: Robot, q, qd, gravity_b):
@@ -123,7 +148,8 @@ def _prepare(robot: Robot, q, qd, gravity_b):
 def _all_leg_terms(robot: Robot, q, qd, g):
     """(N, 4, 3) h and (N, 4, 3, 3) J for flat inputs q, qd (N, 4, 3), g (N, 3)."""
     per_leg = jax.vmap(_leg_terms, in_axes=(0, 0, None, 0))
-    return jax.vmap(per_leg, in_axes=(0, 0, 0, None))(q, qd, g, _chain(robot, q.dtype))
+    bias, jac, _ = jax.vmap(per_leg, in_axes=(0, 0, 0, None))(q, qd, g, _chain(robot, q.dtype))
+    return bias, jac
 
 
 def leg_bias_torques(
@@ -262,3 +288,268 @@ def force_ratio(force_b, f_min: float):
     if isinstance(force_b, jax.Array):  # traced or on a device: stays there
         return jnp.linalg.norm(force_b, axis=-1) / f_min
     return np.linalg.norm(np.asarray(force_b, np.float64), axis=-1) / float(f_min)
+
+
+# ----------------------------------------------------------------------------- dynamic estimate
+
+
+class ContactParams(NamedTuple):
+    """Parameters of the dynamic contact estimate (``dynamic_contact``; SPEC §3).
+
+    Attributes:
+      f_on_n: normal force above which a foot in swing touches down [N].
+      f_off_n: normal force below which a foot in stance lifts off [N] (hysteresis,
+        <= f_on_n).
+      height_max_m: a foot higher than this above where it last stood is in swing,
+        whatever its force reads [m].
+      cutoff_hz: cut-off of the first-order low-pass of the residual joint torques
+        (the joint accelerations' noise) [Hz].
+      bias_time_s: time constant of the joint-torque bias learnt while a leg is
+        confidently in swing [s].
+      f_learn_n: a leg learns its torque bias while its normal force reads below
+        this, or while its foot is above ``height_max_m`` [N].
+      planned_gain: with the gait's planned stance in the log, the touch-down
+        force ``f_on_n`` is multiplied by this during planned swing (>= 1; an
+        early touch-down still counts when its force is clear).
+    """
+
+    f_on_n: jax.Array
+    f_off_n: jax.Array
+    height_max_m: jax.Array
+    cutoff_hz: jax.Array
+    bias_time_s: jax.Array
+    f_learn_n: jax.Array
+    planned_gain: jax.Array
+
+
+#: Speed [rad/s] over which the joints' dry friction turns from -f to +f (tanh).
+FRICTION_SPEED_RADPS = 0.05
+#: Time constant [s] with which a foot's stance height follows it while in contact.
+STANCE_HEIGHT_TIME_S = 0.05
+#: ``ContactParams`` fields in order, for configs.
+CONTACT_FIELDS = ContactParams._fields
+
+
+def default_contact_params(robot: Robot) -> ContactParams:
+    """Defaults from the robot's weight per foot and leg length (SPEC §13).
+
+    Chosen on HyQ and Go1 ``random`` rollouts (2026-12-23, grid over the
+    fields; ``experiments/contact_study.py``): touch-down at 20 % of the weight
+    per foot, lift-off at 5 %, swing above 2.5 % of the leg length, residuals
+    filtered at 100 Hz, the torque bias learnt over 0.3 s below 10 % of the weight.
+    """
+    weight_foot = robot.mass_kg * robot.gravity_mps2 / 4.0
+    return ContactParams(
+        f_on_n=0.20 * weight_foot,
+        f_off_n=0.05 * weight_foot,
+        height_max_m=0.025 * robot.leg_length_m,
+        cutoff_hz=100.0,
+        bias_time_s=0.3,
+        f_learn_n=0.10 * weight_foot,
+        planned_gain=3.0,
+    )
+
+
+class ContactState(NamedTuple):
+    """The dynamic contact estimate's carry over samples (one log)."""
+
+    t: jax.Array  # () last sample's time [s]
+    qd: jax.Array  # (12,) last joint velocities [rad/s]
+    residual: jax.Array  # (12,) low-passed residual joint torques [Nm]
+    bias: jax.Array  # (12,) learnt joint-torque bias [Nm]
+    stance_z: jax.Array  # (4,) each foot's height along -g where it last stood [m]
+    contact: jax.Array  # (4,) the estimate (float: 0/1, or soft in (0, 1))
+
+
+def _passive(robot: Robot, qd, qdd, dtype):
+    """Armature, viscous damping and dry friction torques of the joints (SPEC §3)."""
+    terms = (robot.joint_armature, robot.joint_damping, robot.joint_frictionloss)
+    arm, damp, fric = (jnp.asarray(np.nan_to_num(x), dtype) for x in terms)
+    return arm * qdd + damp * qd + fric * jnp.tanh(qd / FRICTION_SPEED_RADPS)
+
+
+def _leg_dynamics(robot: Robot, q, qd, qdd, g):
+    """Per leg (4, 3) M qdd + h, (4, 3, 3) J and (4, 3) x_f^b at one sample (12,) inputs."""
+    per_leg = jax.vmap(_leg_terms, in_axes=(0, 0, None, 0, 0))
+    return per_leg(q.reshape(4, 3), qd.reshape(4, 3), g, _chain(robot, q.dtype), qdd.reshape(4, 3))
+
+
+def _lowpass_gain(dt, cutoff_hz):
+    """A = dt / (RC + dt), RC = 1 / (2 pi f_c) (SPEC §10's filter)."""
+    return dt / (1.0 / (2.0 * jnp.pi * cutoff_hz) + dt)
+
+
+def _greater(a, b, scale, temperature):
+    """[a > b] (hard) or sigma((a - b) / (T scale)) (soft), as float."""
+    if temperature is None:
+        return (a > b).astype(jnp.result_type(a, float))
+    return jax.nn.sigmoid((a - b) / (temperature * scale))
+
+
+def contact_step(robot: Robot, params: ContactParams, state: ContactState, sample: dict,
+                 temperature=None):  # fmt: skip
+    """One sample of the dynamic contact estimate (SPEC §3); see ``dynamic_contact``.
+
+    Returns:
+      (new state, (contact (4,), normal force (4,) [N], foot height (4,) [m])).
+    """
+    t, q, qd, tau, gravity_b = (sample[k] for k in ("t", "q", "qd", "tau", "gravity_b"))
+    dtype = q.dtype
+    dt = t - state.t
+    qdd = (qd - state.qd) / jnp.where(dt > 0, dt, 1.0)
+    g = gravity_b * jnp.asarray(robot.gravity_mps2, dtype)
+    tau_model, jac, foot = _leg_dynamics(robot, q, qd, qdd, g)
+    residual = tau - tau_model.reshape(12) - _passive(robot, qd, qdd, dtype)
+    residual = state.residual + _lowpass_gain(dt, params.cutoff_hz) * (residual - state.residual)
+    force = jax.vmap(_solve_grf)(jac, (residual - state.bias).reshape(4, 3))
+    up = -gravity_b
+    normal = force @ up
+    z = foot @ up
+    height = z - state.stance_z
+    prev = state.contact
+    f_on = params.f_on_n
+    if "stance_planned" in sample:
+        planned = jnp.asarray(sample["stance_planned"], dtype)
+        f_on = f_on * (planned + (1.0 - planned) * params.planned_gain)
+    threshold = prev * params.f_off_n + (1.0 - prev) * f_on
+    low = _greater(params.height_max_m, height, params.height_max_m, temperature)
+    contact = _greater(normal, threshold, params.f_on_n, temperature) * low
+    swing = 1.0 - (1.0 - _greater(params.f_learn_n, normal, params.f_on_n, temperature)) * low
+    a_bias = dt / (params.bias_time_s + dt) * jnp.repeat(swing, 3)
+    a_z = dt / (STANCE_HEIGHT_TIME_S + dt) * contact
+    new = ContactState(
+        t=t,
+        qd=qd,
+        residual=residual,
+        bias=state.bias + a_bias * (residual - state.bias),
+        stance_z=state.stance_z + a_z * (z - state.stance_z),
+        contact=contact,
+    )
+    return new, (contact, normal, height)
+
+
+def contact_init(robot: Robot, params: ContactParams, sample: dict, temperature=None):
+    """The state before a log's first sample: at rest there, feet where they stand."""
+    q, qd, tau, gravity_b = (sample[k] for k in ("q", "qd", "tau", "gravity_b"))
+    dtype = q.dtype
+    g = gravity_b * jnp.asarray(robot.gravity_mps2, dtype)
+    zeros = jnp.zeros_like(qd)
+    tau_model, jac, foot = _leg_dynamics(robot, q, qd, zeros, g)
+    residual = tau - tau_model.reshape(12) - _passive(robot, qd, zeros, dtype)
+    force = jax.vmap(_solve_grf)(jac, residual.reshape(4, 3))
+    contact = _greater(force @ -gravity_b, params.f_on_n, params.f_on_n, temperature)
+    return ContactState(t=sample["t"], qd=qd, residual=residual, bias=zeros,
+                        stance_z=foot @ -gravity_b, contact=contact)  # fmt: skip
+
+
+def dynamic_contact(
+    robot: Robot,
+    params: ContactParams,
+    log: dict,
+    temperature=None,
+    state: ContactState | None = None,
+):
+    """Contact of each foot from the full leg dynamics, fused with foot height (SPEC §3).
+
+    Per sample k (dt from ``t``), per leg, everything in B:
+
+    1. joint accelerations by finite differences, q̈ = (q̇_k − q̇_{k−1}) / dt;
+    2. residual joint torques r = τ − (M(q) q̈ + h(q, q̇)) − (I_a q̈ + d q̇ + f tanh(q̇ / ω_f)):
+       the links' inverse dynamics by RNEA (``_leg_terms``; trunk fixed, gravity
+       along ``gravity_b``), the rotors' armature I_a, the joints' viscous damping
+       d and dry friction f of the model (``robot.joint_*``) — in swing, with no
+       ground force, r is the torque sensors' bias and noise only;
+    3. r low-passed at ``cutoff_hz`` (the finite-difference q̈ is noisy), a learnt
+       bias b removed, and the ground force F = −(Jᵀ)⁻¹ (r − b) (``_solve_grf``);
+       its normal component F_n = F · (−ĝ);
+    4. foot height above where the foot last stood, h = x_f · (−ĝ) − z_stance
+       (z_stance follows the foot while in contact, time constant 50 ms);
+    5. contact with hysteresis: α = [F_n > f_off] if α_{k−1} else [F_n > f_on],
+       and never while h > height_max (a foot high in the air is in swing). With
+       ``stance_planned`` in the log, f_on is ×planned_gain during planned swing;
+    6. a leg confidently in swing (F_n < f_learn or h > height_max) learns its
+       torque bias: b ← b + dt / (τ_b + dt) (r − b).
+
+    Soft form (``temperature``): each comparison a > b is σ((a − b) / (T s)),
+    s = f_on (forces) or height_max (heights); the hysteresis state and the
+    gates then carry the soft values, so the estimate is differentiable in
+    every parameter and tends to the hard one as T → 0.
+
+    Args:
+      robot: the robot (static): chain and the joints' passive terms.
+      params: ``ContactParams``.
+      log: one log's arrays: ``t`` (T,) [s], ``q``, ``qd``, ``tau`` (T, 12);
+        optional ``gravity_b`` (T, 3) unit vector (default level ground) and
+        ``stance_planned`` (T, 4).
+      temperature: None for the hard estimate, else the soft form's T.
+      state: the ``ContactState`` after a previous chunk of the same log (None:
+        the log starts here, ``contact_init``).
+
+    Returns:
+      (contact (T, 4) (bool hard, float soft), normal force (T, 4) [N],
+      foot height (T, 4) [m], final state).
+    """
+    q = jnp.asarray(log["q"])
+    if not jnp.issubdtype(q.dtype, jnp.floating):
+        q = q.astype(jnp.float32)
+    dtype = q.dtype
+    n = q.shape[0]
+    gravity = log.get("gravity_b")
+    gravity = (jnp.broadcast_to(jnp.asarray(GRAVITY_DIRECTION_LEVEL, dtype), (n, 3))
+               if gravity is None else jnp.asarray(gravity, dtype))  # fmt: skip
+    xs = {"t": jnp.asarray(log["t"], dtype), "q": q, "qd": jnp.asarray(log["qd"], dtype),
+          "tau": jnp.asarray(log["tau"], dtype), "gravity_b": gravity}  # fmt: skip
+    if log.get("stance_planned") is not None:
+        xs["stance_planned"] = jnp.asarray(log["stance_planned"], dtype)
+    params = ContactParams(*(jnp.asarray(p, dtype) for p in params))
+    if state is None:
+        state = contact_init(robot, params, jax.tree.map(lambda x: x[0], xs), temperature)
+
+    def body(carry, x):
+        return contact_step(robot, params, carry, x, temperature)
+
+    state, (contact, normal, height) = lax.scan(body, state, xs)
+    if temperature is None:
+        contact = contact > 0.5
+    return contact, normal, height, state
+
+
+def gate_ratio(params: ContactParams, normal, height):
+    """The flag gate's force ratio of the dynamic estimate: F_n / f_on, 0 where the foot is high.
+
+    (``estimator.flag_gate`` flags a leg while this exceeds φ; a foot above
+    ``height_max_m`` is in swing whatever its force reads.)
+    """
+    return jnp.where(height < params.height_max_m, normal, 0.0) / params.f_on_n
+
+
+def estimate_log(robot: Robot, model, log: dict):
+    """Contact of a log, or of a batch of logs, with either contact model (SPEC §3).
+
+    Args:
+      robot: the robot (static).
+      model: F_min [N] (the quasi-static ``estimate_contact``) or ``ContactParams``
+        (``dynamic_contact``) — a config's ``Config.contact_model``.
+      log: ``t`` (T,), ``q``, ``qd``, ``tau`` (..., T, 12), optional ``gravity_b``
+        (..., T, 3) and, for the dynamic model, ``stance_planned`` (..., T, 4);
+        leading axes are rollouts.
+
+    Returns:
+      (contact (..., T, 4) bool, ratio (..., T, 4)): the force over its threshold,
+      ||F|| / F_min or ``gate_ratio`` (the estimator's flag gate).
+    """
+    if not isinstance(model, ContactParams):
+        force, contact = estimate_contact(robot, log["q"], log["qd"], log["tau"],
+                                          log.get("gravity_b"), float(model))  # fmt: skip
+        return contact, jnp.linalg.norm(force, axis=-1) / float(model)
+    keys = [k for k in ("q", "qd", "tau", "gravity_b", "stance_planned") if log.get(k) is not None]
+
+    def one(*arrays):
+        sub = dict(zip(keys, arrays, strict=True))
+        contact, normal, height, _ = dynamic_contact(robot, model, {**sub, "t": log["t"]})
+        return contact, gate_ratio(model, normal, height)
+
+    fn = one
+    for _ in range(jnp.ndim(log["q"]) - 2):
+        fn = jax.vmap(fn)
+    return fn(*(log[k] for k in keys))

@@ -26,6 +26,8 @@ A spec is a TOML (or JSON) file::
     joints = ["FL_hip_joint", "FL_thigh_joint", "FL_calf_joint"]
     foot = "FL_foot"          # site at the foot sphere's centre
     foot_geom = "FL_foot"     # optional: the sphere geom (default: the site's name)
+    # no foot site in the MJCF: leave out foot and give foot_geom = "FL_foot" (the
+    # site is derived at the sphere's centre) or foot_body = "FL_foot" (see ``_feet``)
     nominal = [0.0, 0.9, -1.8]
     [defaults]                # optional overrides of ``Defaults`` fields
     kp_joint = 30.0
@@ -63,7 +65,7 @@ PHYSICS = {
     "impratio": 1.0,
 }
 _SPEC_FIELDS = ("name", "mjcf", "trunk", "ground", "legs", "defaults", "physics")
-_LEG_FIELDS = ("joints", "foot", "foot_geom", "nominal")
+_LEG_FIELDS = ("joints", "foot", "foot_geom", "foot_body", "nominal")
 
 
 class Chain(NamedTuple):
@@ -435,6 +437,8 @@ class Robot:
             "foot_radius_m": self.foot_radius_m,
             "contact_f_min_n": self.contact_f_min_n,
             "chain": {k: np.asarray(v).tolist() for k, v in self.chain._asdict().items()},
+            "joints": {k: np.asarray(getattr(self, f"joint_{k}")).tolist() for k in JOINT_TERMS},
+            "mass_kg": self.mass_kg,
         }
 
 
@@ -443,22 +447,38 @@ def _config_robot(text: str) -> Robot:
     obj = json.loads(text)
     chain = Chain(**{k: _readonly(np.asarray(v, np.float64)) for k, v in obj["chain"].items()})
     nan12 = _readonly(np.full(12, np.nan))
+    joints = {k: _readonly(np.asarray(v, np.float64)) for k, v in obj.get("joints", {}).items()}
     return Robot(
         name=obj["name"], digest=obj["digest"], joint_names=tuple(obj["joint_names"]),
         foot_sites=(), foot_geoms=(), trunk_body="", ground_geom="", q_nominal=nan12,
-        joint_lower=nan12, joint_upper=nan12, torque_limit_nm=nan12, joint_damping=nan12,
-        joint_frictionloss=nan12, joint_armature=nan12, timestep_s=math.nan,
+        joint_lower=nan12, joint_upper=nan12, torque_limit_nm=nan12,
+        joint_damping=joints.get("damping", nan12),
+        joint_frictionloss=joints.get("frictionloss", nan12),
+        joint_armature=joints.get("armature", nan12), timestep_s=math.nan,
         gravity_mps2=float(obj["gravity_mps2"]), foot_radius_m=float(obj["foot_radius_m"]),
-        mass_kg=float(np.sum(chain.mass)), com_nominal_b=_readonly(np.full(3, np.nan)),
+        mass_kg=float(obj.get("mass_kg", np.sum(chain.mass))),
+        com_nominal_b=_readonly(np.full(3, np.nan)),
         inertia_nominal_b=_readonly(np.full((3, 3), np.nan)), nominal_height_m=math.nan,
-        contact_f_min_n=float(obj["contact_f_min_n"]), leg_length_m=math.nan, chain=chain,
+        contact_f_min_n=float(obj["contact_f_min_n"]), leg_length_m=chain_leg_length(chain),
+        chain=chain,
         qpos_index=(), dof_index=(), actuator_index=(),
         defaults=None, derived={}, mjcf=None, spec={},
     )  # fmt: skip
 
 
+def chain_leg_length(chain: Chain) -> float:
+    """Thigh + shank length of the chain (hip flexion joint to knee to foot centre), mean [m]."""
+    thigh = np.linalg.norm(np.asarray(chain.body_pos)[:, 2], axis=-1)
+    return float(np.mean(thigh + np.linalg.norm(np.asarray(chain.foot_pos), axis=-1)))
+
+
 _CONFIG_FIELDS = ("name", "digest", "joint_names", "gravity_mps2", "foot_radius_m",
                   "contact_f_min_n", "chain")  # fmt: skip
+#: The joints' passive terms a config's robot carries for the dynamic contact estimate
+#: (``model.contact``, SPEC §3): ``joints.{armature, damping, frictionloss}``, (12,) each,
+#: and ``mass_kg``, the whole robot's (its defaults scale with the weight per foot).
+#: Optional: configs written before 2026-12-23 have none (NaN joint terms; the chain's mass).
+JOINT_TERMS = ("armature", "damping", "frictionloss")
 
 
 def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
@@ -473,8 +493,22 @@ def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
         if key not in obj:
             raise InputError(source, f"{field}.{key}", "missing")
     for key in obj:
-        if key not in _CONFIG_FIELDS:
+        if key not in (*_CONFIG_FIELDS, "joints", "mass_kg"):
             raise InputError(source, f"{field}.{key}", "unknown field")
+    if "mass_kg" in obj and not (_is_number(obj["mass_kg"]) and obj["mass_kg"] > 0):
+        raise InputError(source, f"{field}.mass_kg", "must be a number > 0")
+    joints = obj.get("joints", {})
+    if not isinstance(joints, dict):
+        raise InputError(source, f"{field}.joints", "must be a JSON object")
+    for key in joints:
+        if key not in JOINT_TERMS:
+            raise InputError(source, f"{field}.joints.{key}", "unknown field")
+        try:
+            arr = np.asarray(joints[key], np.float64)
+        except (TypeError, ValueError):
+            raise InputError(source, f"{field}.joints.{key}", "must be numbers") from None
+        if arr.shape != (schema.NUM_JOINTS,) or not np.all(np.isfinite(arr) & (arr >= 0)):
+            raise InputError(source, f"{field}.joints.{key}", "must be 12 finite numbers >= 0")
     for key in ("name", "digest"):
         if not isinstance(obj[key], str) or not obj[key]:
             raise InputError(source, f"{field}.{key}", "must be a non-empty string")
@@ -578,9 +612,15 @@ def read_spec(path: str | os.PathLike) -> dict:
                 and all(isinstance(j, str) and j for j in joints)):  # fmt: skip
             raise InputError(source, f"{where}.joints", "must list 3 joint names "
                              "(hip abduction, hip flexion, knee)")  # fmt: skip
-        if not isinstance(entry.get("foot"), str) or not entry["foot"]:
-            raise InputError(source, f"{where}.foot", "missing (the foot site's name)")
-        entry.setdefault("foot_geom", entry["foot"])
+        for key in ("foot", "foot_geom", "foot_body"):
+            if key in entry and (not isinstance(entry[key], str) or not entry[key]):
+                raise InputError(source, f"{where}.{key}", "must be a non-empty name")
+        if "foot" in entry and "foot_body" in entry:
+            raise InputError(source, f"{where}.foot_body", "give either foot (a site) or "
+                             "foot_body (a site derived on that body), not both")  # fmt: skip
+        if "foot" in entry:
+            entry.setdefault("foot_geom", entry["foot"])
+        # no foot, foot_geom nor foot_body: prepare_mjcf says what to add (it sees the MJCF)
         nominal = entry.get("nominal")
         if not (isinstance(nominal, list) and len(nominal) == 3 and all(map(_is_number, nominal))):
             raise InputError(source, f"{where}.nominal", "must be 3 joint angles [rad]")
@@ -650,6 +690,134 @@ def _physics_changes(model, physics: dict) -> dict:
     return out
 
 
+def _foot_hint(model, entry: dict) -> str:
+    """The end of a foot error: the sphere geoms on the leg's knee body or below it."""
+    import mujoco
+
+    knee = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, entry["joints"][2])
+    if knee < 0:
+        return ""
+    knee_body = int(model.jnt_bodyid[knee])
+    spheres = [g for g in range(model.ngeom)
+               if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE
+               and (model.geom_bodyid[g] == knee_body
+                    or _body_path(model, knee_body, int(model.geom_bodyid[g])))]  # fmt: skip
+    where = f"knee body {model.body(knee_body).name!r}"
+    named = [model.geom(g).name for g in spheres if model.geom(g).name]
+    if named:
+        return (f"; sphere geoms below {where}: {', '.join(map(repr, named))} "
+                f"(e.g. foot_geom = {json.dumps(named[0])})")  # fmt: skip
+    if spheres:
+        return f"; the sphere geoms below {where} have no name: name the foot's in the MJCF"
+    return f"; no sphere geom below {where}: add the foot's sphere geom to the MJCF"
+
+
+def _feet(model, spec: dict, source: str) -> list[dict]:
+    """Each leg's foot site and sphere geom in a compiled MJCF, deriving the site if need be.
+
+    A leg names its foot (``legs.<leg>``) by one of:
+
+    - ``foot``: a site of the MJCF at the foot sphere's centre; ``foot_geom``
+      (default: the site's name) is the sphere;
+    - ``foot_geom`` alone: the site is derived at that sphere geom's centre, on
+      the geom's body;
+    - ``foot_body``: the site is derived on that body, at the centre of its sphere
+      geom if it has exactly one (which is the foot geom unless ``foot_geom`` says
+      otherwise), else at the body's origin (``foot_geom`` then names the sphere,
+      whose centre must be there).
+
+    A derived site is named after the geom or body it comes from (``<name>_site``
+    where the MJCF has a site of that name already); ``prepare_mjcf`` adds it.
+
+    Returns:
+      per leg (jaxslip's order) a dict: ``site`` and ``geom`` (names) and, for a
+      derived site, ``body`` (name), ``pos`` (in the body's frame) and ``rule``
+      (where it was put, for ``spec_changes``).
+
+    Raises:
+      InputError: no foot given, a named site, geom or body missing, a foot geom
+        not a sphere, naming the field and what to add.
+    """
+    import mujoco
+
+    obj, sphere = mujoco.mjtObj, mujoco.mjtGeom.mjGEOM_SPHERE
+    taken = {model.site(s).name for s in range(model.nsite)}
+    used = {}
+    out = []
+    for leg in schema.LEGS:
+        entry, where = spec["legs"][leg], f"legs.{leg}"
+        site, geom, body = (entry.get(k) for k in ("foot", "foot_geom", "foot_body"))
+        hint = _foot_hint(model, entry)
+        if site is not None and mujoco.mj_name2id(model, obj.mjOBJ_SITE, site) < 0:
+            raise InputError(source, f"{where}.foot", f"no site {site!r} in the MJCF; name a "
+                             'site, or give foot_geom = "..." (a sphere geom) or foot_body = '
+                             f'"..." instead of foot{hint}')  # fmt: skip
+        if site is None and geom is None and body is None:
+            raise InputError(source, f"{where}.foot", f'missing: add to [{where}] foot = "..." '
+                             '(a site at the foot sphere\'s centre), foot_geom = "..." (a '
+                             f'sphere geom) or foot_body = "..."{hint}')  # fmt: skip
+        bid, spheres = -1, []
+        if body is not None:
+            bid = mujoco.mj_name2id(model, obj.mjOBJ_BODY, body)
+            if bid < 0:
+                raise InputError(source, f"{where}.foot_body", f"no body {body!r} in the "
+                                 f'MJCF; give foot_body = "..." (a body) or foot_geom = "..." '
+                                 f"(a sphere geom){hint}")  # fmt: skip
+            spheres = [g for g in range(model.ngeom)
+                       if model.geom_bodyid[g] == bid and model.geom_type[g] == sphere]  # fmt: skip
+            if geom is None:
+                if len(spheres) != 1 or not model.geom(spheres[0]).name:
+                    have = (f"{len(spheres)} sphere geoms" if len(spheres) > 1 else
+                            "an unnamed sphere geom (name it in the MJCF)" if spheres else
+                            "no sphere geom")  # fmt: skip
+                    raise InputError(source, f"{where}.foot_geom", f"missing: body {body!r} "
+                                     f'has {have}; add foot_geom = "..." (the foot\'s sphere '
+                                     f"geom) to [{where}]{hint}")  # fmt: skip
+                geom = model.geom(spheres[0]).name
+        gid = mujoco.mj_name2id(model, obj.mjOBJ_GEOM, geom)
+        if gid < 0:
+            dflt = (" (foot_geom defaults to the foot site's name: give foot_geom = "
+                    '"..." in [' + where + "])") if geom == site else ""  # fmt: skip
+            raise InputError(source, f"{where}.foot_geom", f"no geom {geom!r} in the "
+                             f"MJCF{dflt}{hint}")  # fmt: skip
+        if model.geom_type[gid] != sphere:
+            raise InputError(source, f"{where}.foot_geom", f"geom {geom!r} must be a sphere{hint}")
+        if geom in used:
+            raise InputError(source, f"{where}.foot_geom", f"geom {geom!r} is leg "
+                             f"{used[geom]}'s foot already")  # fmt: skip
+        used[geom] = leg
+        if site is not None:
+            out.append({"site": site, "geom": geom})
+            continue
+        if body is None:
+            bid, pos, name = int(model.geom_bodyid[gid]), model.geom_pos[gid], geom
+            at = f"at the centre of sphere geom {geom!r}"
+        elif len(spheres) == 1:
+            pos, name = model.geom_pos[spheres[0]], body
+            at = f"at the centre of its sphere geom {model.geom(spheres[0]).name or '(unnamed)'!r}"
+        else:
+            pos, name, at = np.zeros(3), body, "at its origin"
+        rule = f"legs.{leg}.{'foot_geom' if body is None else 'foot_body'}: {at}"
+        if body is not None and (len(spheres) != 1 or spheres[0] != gid):
+            data = mujoco.MjData(model)
+            mujoco.mj_kinematics(model, data)
+            off = data.xpos[bid] + data.xmat[bid].reshape(3, 3) @ pos - data.geom_xpos[gid]
+            if np.linalg.norm(off) > 1e-6:
+                raise InputError(source, f"{where}.foot_body", f"the foot site derived on body "
+                                 f"{body!r} ({at}) is {np.linalg.norm(off):.4g} "
+                                 f"m from the centre of foot_geom {geom!r}: give foot_geom = "
+                                 f"{json.dumps(geom)} without foot_body")  # fmt: skip
+        if not model.body(bid).name:
+            raise InputError(source, f"{where}.foot_geom", f"geom {geom!r}'s body has no name: "
+                             "name it in the MJCF")  # fmt: skip
+        while name in taken:
+            name += "_site"
+        taken.add(name)
+        out.append({"site": name, "geom": geom, "body": model.body(bid).name,
+                    "pos": np.asarray(pos, np.float64).copy(), "rule": rule})  # fmt: skip
+    return out
+
+
 def prepare_mjcf(spec: dict, source: str) -> tuple[str, list[str]]:
     """The MJCF text jaxslip simulates, and what was changed to make it so.
 
@@ -660,11 +828,19 @@ def prepare_mjcf(spec: dict, source: str) -> tuple[str, list[str]]:
     body gets an explicit inertial (its compiled mass and inertia, so that
     dropping geoms changes no mass), every geom but the feet stops colliding,
     visual meshes are dropped, a ground plane is added if the spec's is missing,
-    and the solver options are set.
+    the foot sites a leg's ``foot_geom`` or ``foot_body`` derives are added
+    (``_feet``), and the solver options are set.
 
     Raises:
-      InputError: the MJCF cannot be read, or a foot geom is missing or not a sphere.
+      InputError: the MJCF cannot be read, or a leg's foot (site, geom, body) is
+        missing or its geom not a sphere, saying what to add.
     """
+    mjcf, changes, _ = _prepare(spec, source)
+    return mjcf, changes
+
+
+def _prepare(spec: dict, source: str) -> tuple[str, list[str], list[dict]]:
+    """``prepare_mjcf``'s MJCF and changes, and each leg's foot (``_feet``)."""
     import mujoco
 
     path = pathlib.Path(source).parent / spec["mjcf"]
@@ -673,15 +849,11 @@ def prepare_mjcf(spec: dict, source: str) -> tuple[str, list[str]]:
         model = mspec.compile()
     except Exception as err:  # noqa: BLE001 - MuJoCo raises ValueError and others
         raise InputError(os.fspath(path), None, f"cannot load MJCF: {err}") from None
-    foot_geoms = [spec["legs"][leg]["foot_geom"] for leg in schema.LEGS]
+    legs_feet = _feet(model, spec, source)
+    foot_geoms = [f["geom"] for f in legs_feet]
+    derived = [f for f in legs_feet if "body" in f]
     ground = spec["ground"]
     changes = []
-    for leg, name in zip(schema.LEGS, foot_geoms, strict=True):
-        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-        if gid < 0:
-            raise InputError(source, f"legs.{leg}.foot_geom", f"no geom {name!r} in the MJCF")
-        if model.geom_type[gid] != mujoco.mjtGeom.mjGEOM_SPHERE:
-            raise InputError(source, f"legs.{leg}.foot_geom", f"geom {name!r} must be a sphere")
     gid_ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, ground)
     feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in foot_geoms}
 
@@ -700,8 +872,8 @@ def prepare_mjcf(spec: dict, source: str) -> tuple[str, list[str]]:
     physics = {**PHYSICS, **spec["physics"]}
     opt_changes = _physics_changes(model, physics)
     meshes = [g for g in others if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]
-    if ok_contacts and not opt_changes and not meshes:
-        return path.read_text(), changes
+    if ok_contacts and not opt_changes and not meshes and not derived:
+        return path.read_text(), changes, legs_feet
     # edit the model: explicit inertials first, so that no geom change moves a mass
     for body in mspec.bodies[1:]:
         b = model.body(body.name)
@@ -710,6 +882,11 @@ def prepare_mjcf(spec: dict, source: str) -> tuple[str, list[str]]:
         body.ipos = b.ipos.copy()
         body.iquat = b.iquat.copy()
         body.inertia = b.inertia.copy()
+    for f in derived:
+        mspec.body(f["body"]).add_site(name=f["site"], pos=f["pos"], size=[0.01, 0.0, 0.0])
+        pos = ", ".join(f"{x:.6g}" for x in f["pos"])
+        changes.append(f"added the foot site {f['site']!r} on body {f['body']!r} at ({pos}) m "
+                       f"({f['rule']})")  # fmt: skip
     keep = {model.geom(g).name for g in feet} | ({ground} if gid_ground >= 0 else set())
     dropped = 0
     for geom in list(mspec.geoms):
@@ -741,7 +918,7 @@ def prepare_mjcf(spec: dict, source: str) -> tuple[str, list[str]]:
         changes.append(f"option {key} = {physics[key]}")
     try:
         mspec.compile()
-        return mspec.to_xml(), changes
+        return mspec.to_xml(), changes, legs_feet
     except Exception as err:  # noqa: BLE001
         raise InputError(os.fspath(path), None, f"cannot prepare MJCF: {err}") from None
 
@@ -908,7 +1085,7 @@ def build(spec: dict, source: str) -> Robot:
     """
     import mujoco
 
-    mjcf, changes = prepare_mjcf(spec, source)
+    mjcf, changes, legs_feet = _prepare(spec, source)
     model = mujoco.MjModel.from_xml_string(mjcf)
     trunk = _name_id(model, "body", spec["trunk"], source, "trunk")
     free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
@@ -922,10 +1099,10 @@ def build(spec: dict, source: str) -> Robot:
     flat = [j for leg in joint_ids for j in leg]
     if len(set(flat)) != 12:
         raise InputError(source, "legs", "a joint is named twice")
-    sites = [_name_id(model, "site", e["foot"], source, f"legs.{leg}.foot")
-             for leg, e in zip(schema.LEGS, legs, strict=True)]  # fmt: skip
-    geoms = [_name_id(model, "geom", e["foot_geom"], source, f"legs.{leg}.foot_geom")
-             for leg, e in zip(schema.LEGS, legs, strict=True)]  # fmt: skip
+    sites = [_name_id(model, "site", f["site"], source, f"legs.{leg}.foot")
+             for leg, f in zip(schema.LEGS, legs_feet, strict=True)]  # fmt: skip
+    geoms = [_name_id(model, "geom", f["geom"], source, f"legs.{leg}.foot_geom")
+             for leg, f in zip(schema.LEGS, legs_feet, strict=True)]  # fmt: skip
     _name_id(model, "geom", spec["ground"], source, "ground")
     chain = extract_chain(model, joint_ids, trunk, sites, source)
     # actuators: one torque motor (gear 1) per joint

@@ -19,6 +19,7 @@ import numpy as np
 
 from jaxslip import data, robots, schema, sharding
 from jaxslip.errors import InputError
+from jaxslip.model import contact as contact_model
 
 CONTACT_SOURCES = ("estimated", "true", "planned")
 GAITS = ("crawl", "trot")
@@ -44,18 +45,23 @@ class Batch(NamedTuple):
       stance: (N, T, 4) bool, the true contact: the samples losses and
         metrics are counted over (SPEC §9).
       label: (N, T, 4) bool ground-truth slip labels (SPEC §8).
+      valid: (N, T, 4) bool (or broadcastable), the samples that losses and
+        metrics count (SPEC §9: every sample a robot sees, swing included;
+        padding and a window's burn-in excluded); None: all.
     """
 
     t: np.ndarray
     log: dict
     stance: np.ndarray
     label: np.ndarray
+    valid: np.ndarray | None = None
 
 
 def take(batch: Batch, index) -> Batch:
     """The rollouts ``index`` (an index array or slice) of a batch."""
+    valid = None if batch.valid is None else batch.valid[index]
     return Batch(batch.t, {k: v[index] for k, v in batch.log.items()},
-                 batch.stance[index], batch.label[index])  # fmt: skip
+                 batch.stance[index], batch.label[index], valid)  # fmt: skip
 
 
 def n_rollouts(batch: Batch) -> int:
@@ -81,7 +87,18 @@ def pad(batch: Batch, size: int) -> Batch:
     log = {**log, "contact": log["contact"] & real} if "contact" in log else log
     if RATIO in log:  # no flag gate either (the estimator's φ)
         log[RATIO] = log[RATIO] * real
-    return Batch(batch.t, log, stance & real, label & real)
+    valid = np.broadcast_to(real, np.shape(label))
+    if batch.valid is not None:
+        valid = sharding.pad_rollouts(batch.valid, size) & valid
+    return Batch(batch.t, log, stance & real, label & real, valid)
+
+
+def counted(batch: Batch):
+    """The samples a loss or metric counts (SPEC §9: all, swing included): ``batch.valid``."""
+    if batch.valid is not None:
+        return batch.valid
+    like = jnp if isinstance(batch.label, jax.Array) else np
+    return like.ones(batch.label.shape, bool)
 
 
 def to_jax(batch: Batch) -> Batch:
@@ -113,7 +130,7 @@ class Loaded(NamedTuple):
     factors: dict
     extra: dict
     robot: robots.Robot
-    contact_f_min: float
+    contact_f_min: "float | contact_model.ContactParams"
 
 
 # per-sample shapes of the dataset arrays (after the (N, T) axes)
@@ -185,11 +202,12 @@ def estimate_contact(
     qd,
     tau,
     gravity_b,
-    f_min: float,
+    f_min,
     chunk: int | None = None,
     with_ratio: bool = False,
     rows: np.ndarray | None = None,
     source: str = "dataset",
+    t: np.ndarray | None = None,
 ):
     """Contact α from joint torques (SPEC §3) via ``jaxslip.model.contact``, chunked over rollouts.
 
@@ -205,11 +223,14 @@ def estimate_contact(
       qd: (N, T, 12) joint velocities [rad/s].
       tau: (N, T, 12) joint torques [Nm].
       gravity_b: (N, T, 3) gravity direction in B.
-      f_min: F_min [N].
+      f_min: the contact model: F_min [N] of the quasi-static estimate, or the
+        dynamic estimate's ``contact.ContactParams`` (which needs ``t``).
       chunk: rollouts per call (default: 4 on the CPU, 256 on an accelerator).
-      with_ratio: also return ||F|| / F_min (``contact.force_ratio``, float32).
+      with_ratio: also return ||F|| / F_min (``contact.force_ratio``, float32; the
+        dynamic estimate's F_n / f_on).
       rows: the rollouts to estimate (an index array; None: all N).
       source: the dataset's name, for the error.
+      t: (T,) time stamps [s] (the dynamic estimate's dt).
 
     Returns:
       (M, T, 4) bool for M = len(rows) (or N); with ``with_ratio``,
@@ -226,7 +247,10 @@ def estimate_contact(
     for i in range(0, len(rows), chunk):
         r = rows[i : i + chunk]
         part = {k: (v[r[0] : r[-1] + 1] if _consecutive(r) else v[r]) for k, v in inputs.items()}
-        contact, r_f, finite = _contact_chunk(robot, float(f_min), with_ratio, **part)
+        if isinstance(f_min, contact_model.ContactParams):
+            contact, r_f, finite = _dynamic_contact_chunk(robot, f_min, with_ratio, t, **part)
+        else:
+            contact, r_f, finite = _contact_chunk(robot, float(f_min), with_ratio, **part)
         bad = [k for k, ok in zip(inputs, np.asarray(finite), strict=True) if not ok]
         if bad:
             raise InputError(source, bad[0], "NaN or inf in a valid rollout")
@@ -248,10 +272,23 @@ def _consecutive(rows: np.ndarray) -> bool:
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _contact_chunk(robot, f_min, with_ratio, q, qd, tau, gravity_b):
     """One chunk of ``estimate_contact``: (α, ratio or None, (4,) all-finite per input)."""
-    from jaxslip.model import contact as contact_model
-
     force, contact = contact_model.estimate_contact(robot, q, qd, tau, gravity_b, f_min=f_min)
     ratio = contact_model.force_ratio(force, f_min).astype(jnp.float32) if with_ratio else None
+    finite = jnp.stack([jnp.isfinite(x).all() for x in (q, qd, tau, gravity_b)])
+    return contact, ratio, finite
+
+
+@functools.partial(jax.jit, static_argnums=(0, 2))
+def _dynamic_contact_chunk(robot, params, with_ratio, t, q, qd, tau, gravity_b):
+    """``_contact_chunk`` of the dynamic estimate (``contact.dynamic_contact``)."""
+
+    def one(q1, qd1, tau1, g1):
+        log = {"t": t, "q": q1, "qd": qd1, "tau": tau1, "gravity_b": g1}
+        contact, normal, height, _ = contact_model.dynamic_contact(robot, params, log)
+        return contact, contact_model.gate_ratio(params, normal, height)
+
+    contact, ratio = jax.vmap(one)(q, qd, tau, gravity_b)
+    ratio = ratio.astype(jnp.float32) if with_ratio else None
     finite = jnp.stack([jnp.isfinite(x).all() for x in (q, qd, tau, gravity_b)])
     return contact, ratio, finite
 
@@ -296,7 +333,7 @@ def from_arrays(
     arrays: dict,
     inputs: Iterable[str],
     contact_source: str = "estimated",
-    contact_f_min: float | None = None,
+    contact_f_min: "float | contact_model.ContactParams | None" = None,
     extra_keys: tuple[str, ...] = (),
     manifest: dict | None = None,
     source: str = "dataset",
@@ -325,7 +362,9 @@ def from_arrays(
         raise InputError(source, "valid", f"no valid rollout among {n}")
     robot = robot_of_manifest(manifest or {}, source)
     if contact_f_min is None:
-        contact_f_min = robot.contact_f_min_n
+        contact_f_min = contact_model.default_contact_params(robot)
+    elif not isinstance(contact_f_min, contact_model.ContactParams):
+        contact_f_min = float(contact_f_min)
     inputs = tuple(inputs)
     # the valid rollouts of the arrays kept (none copied if all are valid); the torque inputs
     # of the contact estimate are read chunk by chunk, never copied whole
@@ -341,7 +380,7 @@ def from_arrays(
     if contact_source == "estimated":
         contact = estimate_contact(
             robot, *(arrays_all[k] for k in _CONTACT_KEYS["estimated"]), contact_f_min,
-            with_ratio=RATIO in inputs, rows=rows, source=source,
+            with_ratio=RATIO in inputs, rows=rows, source=source, t=t,
         )  # fmt: skip
         if RATIO in inputs:
             contact, ratio = contact
@@ -368,7 +407,7 @@ def from_arrays(
         factors=rollout_factors(arrays),
         extra={k: arrays[k] for k in extra_keys},
         robot=robot,
-        contact_f_min=float(contact_f_min),
+        contact_f_min=contact_f_min,
     )
 
 
@@ -382,7 +421,7 @@ def load(
     directory: data.Source,
     inputs: Iterable[str] = schema.FOOT_KEYS,
     contact_source: str = "estimated",
-    contact_f_min: float | None = None,
+    contact_f_min: "float | contact_model.ContactParams | None" = None,
     extra_keys: tuple[str, ...] = (),
 ) -> Loaded:
     """Loads a dataset's valid rollouts as a ``Batch``.
@@ -396,7 +435,9 @@ def load(
       contact_source: the detector's contact input: ``"estimated"`` from
         torques (SPEC §3, the default: what a robot has), ``"true"``
         (simulator contact) or ``"planned"`` (the gait's stance phase).
-      contact_f_min: F_min [N] for the estimate (None: the dataset robot's default).
+      contact_f_min: the contact model of the estimate: F_min [N] of the quasi-static
+        one, or the dynamic one's ``contact.ContactParams`` (None: the dynamic one
+        with the dataset robot's defaults, ``contact.default_contact_params``).
       extra_keys: further arrays to load (returned in ``Loaded.extra``).
 
     Returns:

@@ -116,7 +116,7 @@ def tune_dataset(
         them) or ``"events"``: then the detector's ``operating_grid`` fields
         (estimator: θ_on, D, φ) are chosen on the validation rollouts by the
         event-level criterion of ``jaxslip.tune.operating`` (per gait, ≤ 1
-        false alarm per stance-minute, highest event recall), recorded in the
+        false alarm per leg-minute, F1 kept, highest event recall), recorded in the
         provenance (``operating_point``).
 
     Several processes (``sharding.initialize``): every process loads the whole
@@ -291,7 +291,7 @@ def evaluate_dataset(
     inputs = core.all_inputs(cfg.det)
     inputs = tuple(dict.fromkeys((*inputs, "imu_gyro_b"))) if base_vel else inputs
     truth = evaluate.TRUTH_KEYS if base_vel else ()
-    loaded = _load(data_dir, inputs, contact_source, cfg.contact_f_min, truth)
+    loaded = _load(data_dir, inputs, contact_source, cfg.contact_model, truth)
     runtime.check_dataset_robot(cfg, loaded.robot, _name(data_dir), allow_robot_mismatch)
     loaded = dataset.select_gait(loaded, gait, _name(data_dir))
     out = evaluate.evaluate_config(cfg, loaded.batch, CALIBRATION_OF_MODE[eps_v_mode])
@@ -367,7 +367,7 @@ def sweep_dataset(
         if driving:
             raise InputError("sweep", driving[0], "cannot sweep a field that sets calibrated "
                              "thresholds with --eps-v-mode config")  # fmt: skip
-    f_min = cfg.contact_f_min if cfg else None
+    f_min = cfg.contact_model if cfg else None
     loaded = dataset.load(data_dir, core.all_inputs(det), contact_source, f_min)
     if cfg is not None:
         runtime.check_dataset_robot(cfg, loaded.robot, str(data_dir), allow_robot_mismatch)

@@ -116,7 +116,7 @@ def compare(
       JSON-able dict: ``methods`` {name: metrics}, ``grid``, ``times_s``, ``pr_curve``.
     """
     det = config.det
-    f_min = config.contact_f_min
+    f_min = config.contact_model
     methods = {"tuned": evaluate.evaluate_config(config, val)}
     for name, det_name, values, calibration in REFERENCES:
         ref = registry.get(det_name)
