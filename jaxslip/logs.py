@@ -15,15 +15,21 @@ names the key and the detector, ``jaxslip.detect.core.check_inputs``):
   states are needed only by the thesis and Focchi one-leg rules;
 * ``contact`` (T, 4) bool — read, or, when absent and ``q``, ``qd``, ``tau``
   are there, estimated from the torques (SPEC §3, ``jaxslip.model.contact``)
-  with ``gravity_b`` (default level ground); the estimated GRFs are returned as
-  ``grf_b`` (T, 4, 3) [N] and ``contact_force_ratio`` (T, 4) = ||F|| / F_min
-  (the estimator's flag gate reads it);
+  with ``gravity_b`` (default level ground) by the given contact model: the
+  dynamic estimate (``ContactParams``: leg dynamics with q̈, foot height,
+  hysteresis; told ``stance_planned`` (T, 4) where the log has it), which adds
+  ``contact_normal_n`` (T, 4) [N] and ``contact_force_ratio`` (the flag gate's
+  ``contact.gate_ratio``), or the quasi-static ||F|| > F_min of configs before
+  2026-12-23, which adds ``grf_b`` (T, 4, 3) [N] and ``contact_force_ratio`` =
+  ||F|| / F_min (the estimator's flag gate reads it);
 * IMU (SPEC §11): ``imu_gyro_b`` (T, 3) [rad/s], ``imu_acc_b`` (T, 3)
   specific force [m/s²], ``gravity_b`` (T, 3) unit gravity direction in B,
   ``base_quat_w`` (T, 4) attitude (w, x, y, z). Where ``gravity_b`` is absent
-  it comes from ``base_quat_w`` (Rᵀ (0, 0, −1)), or else from the
-  accelerometer (``gravity_from_accelerometer``: the low-passed specific force,
-  good while the trunk does not accelerate for long; a note says so).
+  it comes from ``base_quat_w`` (Rᵀ (0, 0, −1)), or else, with gyro and
+  accelerometer, from an attitude filter (``jaxslip.estimate.attitude``), or
+  else from the accelerometer alone (``gravity_from_accelerometer``: the
+  low-passed specific force, good while the trunk does not accelerate for
+  long); a note says which.
 
 An NPZ log may also hold ``robot`` (a string): the name of the robot it was
 recorded on, checked against the config's (``jaxslip.detect.runtime``).
@@ -47,8 +53,8 @@ velocity → qd, effort → tau), optionally one of the desired joints (position
 q_des, velocity → qd_des), and optionally a ``sensor_msgs/Imu`` topic
 (angular_velocity → imu_gyro_b, linear_acceleration → imu_acc_b, the specific
 force in the IMU frame, taken as B; orientation → base_quat_w and gravity_b =
-Rᵀ (0, 0, −1) when the orientation is set, else gravity from the
-accelerometer), each held at the measured joint-state stamps (zero-order
+Rᵀ (0, 0, −1) when the orientation is set, else gravity from the attitude filter on
+gyro and accelerometer), each held at the measured joint-state stamps (zero-order
 hold; measured samples before the first desired or IMU sample are dropped).
 Topic names are configurable (``RosTopics``). Joints are matched by name
 through the robot's map (``robot.joint_names``: ``lf_haa_joint`` for HyQ,

@@ -10,10 +10,14 @@ A complementary filter on the unit gravity direction ĝ in B (Mahony et al.,
 2008, reduced to the gravity vector; the accelerometer gate as the adaptive
 gain of Valenti et al., "Keeping a good attitude", Sensors 2015, its thresholds
 widened: see below). Gravity is fixed in W and R (B into W) obeys Ṙ = R [ω]×,
-so in B it turns the other way: d ĝ/dt = −ω × ĝ.
+so in B it turns the other way: d ĝ/dt = −ω × ĝ, integrated to second order in
+ω dt (exp(−dt [ω]×) ≈ I − dt [ω]× + ½ dt² [ω]×², the gyro held over the step).
+The first-order step alone, renormalised, shrinks ĝ's component along ω and drifts
+by about 1e-4 rad/s at ‖ω‖ = 1 rad/s and 1 kHz; this one by about 2e-7 rad/s
+(``tests/test_attitude.py``, gyro only).
 Per sample k ≥ 1 (gyro ω_k [rad/s], specific force f_k [m/s²], dt_k = t_k − t_{k−1}):
 
-    predict:  p = ĝ_{k−1} − dt_k (ω_k × ĝ_{k−1}),   p ← p / ‖p‖;
+    predict:  c = ω_k × ĝ_{k−1},   p = ĝ_{k−1} − dt_k c + ½ dt_k² ω_k × c,   p ← p / ‖p‖;
     weight:   e_k = |‖f_k‖ − G|,   w_k = clip((e_hi − e_k) / (e_hi − e_lo), 0, 1);
     correct:  ĝ_k = p + α_k (u_k − p),   ĝ_k ← ĝ_k / ‖ĝ_k‖,
               u_k = −f_k / ‖f_k‖,   α_k = w_k dt_k / (τ + dt_k).
@@ -167,21 +171,24 @@ class AttitudeFilter:
         dt = float(dt_s)
         wx, wy, wz = (float(v) for v in imu_gyro_b)
         gx, gy, gz = self.gravity_b
-        # predict: ĝ ← ĝ − dt (ω × ĝ), renormalised
-        px = gx - dt * (wy * gz - wz * gy)
-        py = gy - dt * (wz * gx - wx * gz)
-        pz = gz - dt * (wx * gy - wy * gx)
+        # predict: ĝ ← ĝ − dt (ω × ĝ) + ½ dt² ω × (ω × ĝ), renormalised
+        cx, cy, cz = wy * gz - wz * gy, wz * gx - wx * gz, wx * gy - wy * gx
+        ddx, ddy, ddz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
+        h = 0.5 * dt * dt
+        px = gx - dt * cx + h * ddx
+        py = gy - dt * cy + h * ddy
+        pz = gz - dt * cz + h * ddz
         n = math.sqrt(px * px + py * py + pz * pz)
         px, py, pz = px / n, py / n, pz / n
         if reading is not None and reading[3] > 0.0:  # correct towards u with gain α
             ux, uy, uz, w = reading
             a = w * (dt / (self.time_constant_s + dt))
-            cx = px + a * (ux - px)
-            cy = py + a * (uy - py)
-            cz = pz + a * (uz - pz)
-            n = math.sqrt(cx * cx + cy * cy + cz * cz)
+            qx = px + a * (ux - px)
+            qy = py + a * (uy - py)
+            qz = pz + a * (uz - pz)
+            n = math.sqrt(qx * qx + qy * qy + qz * qz)
             if n > 0.0:  # 0 only where u = −p and α = ½ exactly: keep the prediction
-                px, py, pz = cx / n, cy / n, cz / n
+                px, py, pz = qx / n, qy / n, qz / n
         self.gravity_b = (px, py, pz)
         return self.gravity_b
 

@@ -11,13 +11,21 @@
 //     foot_pos_des_b_LEG_AXIS, foot_vel_des_b_LEG_AXIS), or joint level: q_LEG_JOINT,
 //     qd_LEG_JOINT (and, for the thesis detector, q_des_LEG_JOINT, qd_des_LEG_JOINT);
 //     foot level wins where both are complete;
-//   contact_LEG (0 or 1), or tau_LEG_JOINT with q, qd (contact estimated, SPEC §3) and
-//     optionally gravity_b_AXIS (default level ground);
-//   the estimator also imu_gyro_b_AXIS [rad/s], imu_acc_b_AXIS [m/s^2], gravity_b_AXIS.
-// gravity_b is normalised as jaxslip's reader does; other columns are ignored. Unlike
+//   contact_LEG (0 or 1), or tau_LEG_JOINT with q, qd (contact estimated, SPEC §3, with the
+//     exported contact model) and a gravity direction; optionally stance_planned_LEG (0 or
+//     1), the controller's planned stance, told to the dynamic contact estimate;
+//   the estimator also imu_gyro_b_AXIS [rad/s], imu_acc_b_AXIS [m/s^2] and a gravity
+//     direction.
+// The gravity direction, as jaxslip.logs.normalize_log finds it: gravity_b_AXIS (normalised);
+// else from base_quat_w_w ... base_quat_w_z (-R^T e_z, R(quat) rotating B into W); else,
+// from imu_gyro_b_AXIS and imu_acc_b_AXIS, the attitude filter of jaxslip.estimate.attitude
+// (AttitudeFilter below: the same double operations in the same order); else from
+// imu_acc_b_AXIS alone, jaxslip.logs.gravity_from_accelerometer's low-pass; else level
+// ground. Other columns are ignored. Unlike
 // jaxslip's reader, the estimator's foot-level (joint-level) input needs no desired
 // columns. Writes FLAGS.csv: the header slip_LF,slip_RF,slip_LH,slip_RH and one row of 0/1
-// per sample (with --signals also the contact used, ||F|| of the contact estimate [N] and
+// per sample (with --signals also the contact used, ||F|| of the contact estimate [N] (the
+// dynamic estimate: its flag gate's normal force, 0 where the foot is high) and
 // the detector's filtered signals, %.17g). FLAGS.csv is written to a temporary file and
 // renamed, so a failed run leaves no partial output.
 //
@@ -99,6 +107,143 @@ inline bool parse_double(const std::string& cell, double& out) {
   return end == s.c_str() + s.size();
 }
 
+// Floating point as the exported header's (jaxslip_detector.hpp): no contraction, so that
+// the gravity fallbacks below keep Python's doubles whatever -ffp-contract or -march says.
+#if defined(__clang__)
+#pragma float_control(push)
+#pragma clang fp contract(off)
+#elif defined(__GNUC__)
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+#endif
+
+/// jaxslip.estimate.attitude's defaults (tests/test_attitude.py checks they are Python's).
+inline constexpr double kAttitudeTimeConstantS = 1.0;  ///< tau [s] (ACC_TIME_CONSTANT_S)
+inline constexpr double kAttitudeFullWeightMps2 = 2.0;  ///< e_lo [m/s^2] (ACC_FULL_WEIGHT_MPS2)
+inline constexpr double kAttitudeZeroWeightMps2 = 4.0;  ///< e_hi [m/s^2] (ACC_ZERO_WEIGHT_MPS2)
+inline constexpr double kAttitudeGravityMps2 = 9.81;    ///< G [m/s^2] (estimate.GRAVITY_MPS2)
+/// RC of jaxslip.logs.gravity_from_accelerometer's low-pass [s] (logs.GRAVITY_FROM_ACC_S).
+inline constexpr double kGravityFromAccS = 1.0;
+
+/// jaxslip.estimate.attitude.AttitudeFilter: the unit gravity direction g in B from the
+/// gyro w and the specific force f (see that module for the equations and constants):
+///   predict  c = w x g, p = g - dt c + dt^2 / 2 (w x c), p /= |p|;
+///   correct  g = p + a (u - p), g /= |g|, u = -f / |f|, a = w_f dt / (tau + dt), where
+///            w_f = 1 within e_lo of | |f| - G |, 0 beyond e_hi, linear between.
+/// The first step initialises g = u ((0, 0, -1) where f = 0); dt is then unused.
+class AttitudeFilter {
+ public:
+  /// Advances by one sample (dt = t_k - t_{k-1} [s]) and writes the estimate to g_b.
+  void step(double dt, const double gyro_b[3], const double acc_b[3], double g_b[3]) {
+    const double fx = acc_b[0], fy = acc_b[1], fz = acc_b[2];
+    const double norm = std::sqrt(fx * fx + fy * fy + fz * fz);
+    const bool reading = norm > 0.0;
+    double ux = 0.0, uy = 0.0, uz = 0.0, w = 0.0;
+    if (reading) {
+      ux = -fx / norm, uy = -fy / norm, uz = -fz / norm;
+      const double e = std::fabs(norm - kAttitudeGravityMps2);
+      if (e <= kAttitudeFullWeightMps2) {
+        w = 1.0;
+      } else if (e >= kAttitudeZeroWeightMps2) {
+        w = 0.0;
+      } else {
+        w = (kAttitudeZeroWeightMps2 - e) / (kAttitudeZeroWeightMps2 - kAttitudeFullWeightMps2);
+      }
+    }
+    if (!started_) {
+      started_ = true;
+      if (reading) g_[0] = ux, g_[1] = uy, g_[2] = uz;
+    } else {
+      const double wx = gyro_b[0], wy = gyro_b[1], wz = gyro_b[2];
+      const double gx = g_[0], gy = g_[1], gz = g_[2];
+      const double cx = wy * gz - wz * gy, cy = wz * gx - wx * gz, cz = wx * gy - wy * gx;
+      const double ddx = wy * cz - wz * cy, ddy = wz * cx - wx * cz, ddz = wx * cy - wy * cx;
+      const double h = 0.5 * dt * dt;
+      double px = gx - dt * cx + h * ddx;
+      double py = gy - dt * cy + h * ddy;
+      double pz = gz - dt * cz + h * ddz;
+      double n = std::sqrt(px * px + py * py + pz * pz);
+      px = px / n, py = py / n, pz = pz / n;
+      if (reading && w > 0.0) {
+        const double a = w * (dt / (kAttitudeTimeConstantS + dt));
+        const double qx = px + a * (ux - px);
+        const double qy = py + a * (uy - py);
+        const double qz = pz + a * (uz - pz);
+        n = std::sqrt(qx * qx + qy * qy + qz * qz);
+        if (n > 0.0) px = qx / n, py = qy / n, pz = qz / n;
+      }
+      g_[0] = px, g_[1] = py, g_[2] = pz;
+    }
+    for (int c = 0; c < 3; ++c) g_b[c] = g_[c];
+  }
+
+ private:
+  double g_[3] = {0.0, 0.0, -1.0};
+  bool started_ = false;
+};
+
+/// Where a log's gravity direction comes from (jaxslip.logs.normalize_log's order).
+enum class GravitySource { kGiven, kQuat, kImu, kAcc, kLevel };
+
+inline const char* gravity_source_name(GravitySource g) {
+  switch (g) {
+    case GravitySource::kGiven:
+      return "given";
+    case GravitySource::kQuat:
+      return "from base_quat_w";
+    case GravitySource::kImu:
+      return "from the gyro and accelerometer (attitude filter)";
+    case GravitySource::kAcc:
+      return "from the accelerometer (low-pass)";
+    case GravitySource::kLevel:
+      break;
+  }
+  return "level ground";
+}
+
+/// gravity_b = -(third row of R(q)), R(q) of jaxslip.rotations.quat_to_mat, with its
+/// normalisations: the reader's q / |q|, then quat_to_mat's own (numpy's sums, in order).
+inline void gravity_from_quat(const double quat[4], double g_b[3]) {
+  double q[4];
+  for (int c = 0; c < 4; ++c) q[c] = quat[c];
+  for (int pass = 0; pass < 2; ++pass) {
+    const double norm = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+    for (int c = 0; c < 4; ++c) q[c] = q[c] / norm;
+  }
+  const double w = q[0], x = q[1], y = q[2], z = q[3];
+  g_b[0] = -(2 * (x * z - w * y));
+  g_b[1] = -(2 * (y * z + w * x));
+  g_b[2] = -(1 - 2 * (x * x + y * y));
+}
+
+/// jaxslip.logs.gravity_from_accelerometer, one sample at a time: y_0 = -f_0,
+/// y_k = y_{k-1} + a (-f_k - y_{k-1}), a = dt / (RC + dt); out = y / |y| (y where |y| = 0).
+class AccLowpass {
+ public:
+  void step(double dt, const double acc_b[3], double g_b[3]) {
+    if (!started_) {
+      started_ = true;
+      for (int c = 0; c < 3; ++c) y_[c] = -acc_b[c];
+    } else {
+      const double a = dt / (kGravityFromAccS + dt);
+      for (int c = 0; c < 3; ++c) y_[c] = y_[c] + a * (-acc_b[c] - y_[c]);
+    }
+    const double norm = std::sqrt(y_[0] * y_[0] + y_[1] * y_[1] + y_[2] * y_[2]);
+    const double d = norm > 0.0 ? norm : 1.0;
+    for (int c = 0; c < 3; ++c) g_b[c] = y_[c] / d;
+  }
+
+ private:
+  double y_[3] = {0.0, 0.0, 0.0};
+  bool started_ = false;
+};
+
+#if defined(__clang__)
+#pragma float_control(pop)
+#elif defined(__GNUC__)
+#pragma GCC pop_options
+#endif
+
 /// A CSV robot log read row by row into jaxslip::Sample, validated as jaxslip.logs.read_csv.
 class CsvLog {
  public:
@@ -157,6 +302,7 @@ class CsvLog {
   std::size_t rows() const { return rows_; }
   bool feet_given() const { return feet_given_; }
   bool contact_given() const { return contact_given_; }
+  GravitySource gravity_source() const { return gravity_source_; }
 
  private:
   struct Array {
@@ -212,7 +358,7 @@ class CsvLog {
         {"qd_des", Layout::kLegJoint},    {"tau", Layout::kLegJoint},
         {"contact", Layout::kLeg},        {"gravity_b", Layout::kAxis},
         {"imu_gyro_b", Layout::kAxis},    {"imu_acc_b", Layout::kAxis},
-        {"base_quat_w", Layout::kQuat},
+        {"base_quat_w", Layout::kQuat},   {"stance_planned", Layout::kLeg},
     };
     for (const auto& [key, layout] : specs) {
       Array a;
@@ -264,11 +410,22 @@ class CsvLog {
           fail(array(k).names[0],
                "missing column (contact is absent, so it is estimated from q, qd, tau)");
     }
-    if (jaxslip::Detector::kNeedsImu) {
-      for (const char* k : {"imu_gyro_b", "imu_acc_b", "gravity_b"})
+    if (jaxslip::Detector::kNeedsImu) {  // gravity_b: given or from the IMU (below)
+      for (const char* k : {"imu_gyro_b", "imu_acc_b"})
         if (!has(k))
           fail(array(k).names[0], std::string("missing column (detector '") +
                                       jaxslip::kDetectorName + "' needs " + k + ")");
+    }
+    if (has("gravity_b")) {
+      gravity_source_ = GravitySource::kGiven;
+    } else if (has("base_quat_w")) {
+      gravity_source_ = GravitySource::kQuat;
+    } else if (has("imu_acc_b") && has("imu_gyro_b")) {
+      gravity_source_ = GravitySource::kImu;
+    } else if (has("imu_acc_b")) {
+      gravity_source_ = GravitySource::kAcc;
+    } else {
+      gravity_source_ = GravitySource::kLevel;
     }
   }
 
@@ -283,6 +440,7 @@ class CsvLog {
     if (rows_ > 0 && !(t > t_prev_))
       fail("t", "not strictly increasing in row " + row + " (" + std::to_string(t_prev_) +
                     " -> " + std::to_string(t) + ")");
+    const double dt = rows_ > 0 ? t - t_prev_ : 0.0;  // unused by the first row
     t_prev_ = t;
     s.t = t;
     s.feet_given = feet_given_;
@@ -309,22 +467,46 @@ class CsvLog {
         s.contact[i] = c[i] == 1.0;
       }
     }
+    s.planned_given = has("stance_planned");  // told to the dynamic contact estimate
+    if (s.planned_given) {
+      double c[jaxslip::kNumLegs];
+      copy("stance_planned", c);
+      for (int i = 0; i < jaxslip::kNumLegs; ++i) {
+        if (c[i] != 0.0 && c[i] != 1.0)
+          fail(array("stance_planned").names[i], "must be boolean (0 or 1), row " + row);
+        s.stance_planned[i] = c[i] == 1.0;
+      }
+    }
     if (has("gravity_b")) {  // a unit direction, as jaxslip.logs.normalize_log makes it
       double g[3];
       copy("gravity_b", g);
       if (!jaxslip::normalize_gravity(g, s.gravity_b))
         fail("gravity_b", "must be a non-zero direction vector, row " + row);
-    } else {
-      s.gravity_b[0] = 0.0, s.gravity_b[1] = 0.0, s.gravity_b[2] = -1.0;
     }
-    if (has("base_quat_w")) {  // not read by the detectors; checked as jaxslip does
-      double w[4];
-      copy("base_quat_w", w);
-      if (!(w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3] > 0.0))
+    double quat[4] = {1.0, 0.0, 0.0, 0.0};
+    if (has("base_quat_w")) {  // gravity where gravity_b is absent; checked as jaxslip does
+      copy("base_quat_w", quat);
+      if (!(quat[0] * quat[0] + quat[1] * quat[1] + quat[2] * quat[2] + quat[3] * quat[3] > 0.0))
         fail("base_quat_w", "must be a non-zero quaternion (w, x, y, z), row " + row);
     }
     if (has("imu_gyro_b")) copy("imu_gyro_b", s.imu_gyro_b);
     if (has("imu_acc_b")) copy("imu_acc_b", s.imu_acc_b);
+    switch (gravity_source_) {  // jaxslip.logs.normalize_log's fallbacks, in its order
+      case GravitySource::kGiven:
+        break;
+      case GravitySource::kQuat:
+        gravity_from_quat(quat, s.gravity_b);
+        break;
+      case GravitySource::kImu:
+        attitude_.step(dt, s.imu_gyro_b, s.imu_acc_b, s.gravity_b);
+        break;
+      case GravitySource::kAcc:
+        acc_lowpass_.step(dt, s.imu_acc_b, s.gravity_b);
+        break;
+      case GravitySource::kLevel:
+        s.gravity_b[0] = 0.0, s.gravity_b[1] = 0.0, s.gravity_b[2] = -1.0;
+        break;
+    }
   }
 
   std::string path_;
@@ -335,6 +517,9 @@ class CsvLog {
   std::size_t line_no_ = 0, rows_ = 0;
   double t_prev_ = 0.0;
   bool feet_given_ = true, contact_given_ = true;
+  GravitySource gravity_source_ = GravitySource::kLevel;
+  AttitudeFilter attitude_;
+  AccLowpass acc_lowpass_;
 };
 
 /// The detector's filtered signals, by column name (--signals).
@@ -400,9 +585,11 @@ inline void run(const std::string& in_path, const std::string& out_path, bool wi
     std::remove(tmp.c_str());
     throw LogError{out_path + ": cannot write"};
   }
-  std::printf("%s: %zu samples, detector %s (%s level, contact %s); flagged samples per leg:",
-              in_path.c_str(), log.rows(), jaxslip::kDetectorName,
-              log.feet_given() ? "foot" : "joint", log.contact_given() ? "given" : "from torques");
+  std::printf(
+      "%s: %zu samples, detector %s (%s level, contact %s, gravity %s); flagged samples per "
+      "leg:",
+      in_path.c_str(), log.rows(), jaxslip::kDetectorName, log.feet_given() ? "foot" : "joint",
+      log.contact_given() ? "given" : "from torques", gravity_source_name(log.gravity_source()));
   for (int i = 0; i < jaxslip::kNumLegs; ++i)
     std::printf("%s%s %ld", i ? ", " : " ", jaxslip::kLegNames[i], counts[i]);
   std::printf("; wrote %s\n", out_path.c_str());
