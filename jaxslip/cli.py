@@ -186,15 +186,24 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-fraction", type=float, default=0.25, help="validation share")
     p.add_argument(
         "--contact",
-        choices=("estimated", "true", "planned"),
+        choices=("estimated", "true", "planned", "fused"),
         default="estimated",
-        help="detector contact input (default: estimated from torques, SPEC §3)",
+        help="detector contact input (default: estimated from torques, SPEC §3; fused: that "
+        "estimate told the gait's planned stance, as from a controller that publishes it)",
     )
     p.add_argument(
         "--contact-f-min",
         type=_positive_float,
         default=None,
-        help="F_min [N] of the contact estimate (default: the robot's, from its weight; HyQ 50)",
+        help="F_min [N] of the quasi-static contact estimate of configs before 2026-12-23 "
+        "(||F|| > F_min, zero joint accelerations); default: the dynamic estimate (SPEC §3: "
+        "leg dynamics, foot height, hysteresis) with the robot's defaults",
+    )
+    p.add_argument(
+        "--tune-contact",
+        action="store_true",
+        help="first tune the dynamic contact estimate against the simulator's contact on the "
+        "same split (optax; jaxslip.tune.contact), then the detector on it",
     )
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
     p.add_argument("--gait", choices=("crawl", "trot"), help="tune on this gait's rollouts only")
@@ -223,7 +232,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, metavar="DIR", help="dataset")
     p.add_argument("--json", required=True, metavar="OUT.json", help="metrics to write")
     p.add_argument("--eps-v-mode", choices=("config", "percentile"), default="config")
-    p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
+    p.add_argument("--contact", choices=("estimated", "true", "planned", "fused"),
+                   default="estimated")  # fmt: skip
     p.add_argument("--gait", choices=("crawl", "trot"), help="only this gait's rollouts")
     _add_mismatch(p)
     p.set_defaults(func=_cmd_evaluate)
@@ -264,7 +274,8 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--eps-v-mode", choices=("calibrated", "percentile", "config"), default="calibrated"
     )
-    p.add_argument("--contact", choices=("estimated", "true", "planned"), default="estimated")
+    p.add_argument("--contact", choices=("estimated", "true", "planned", "fused"),
+                   default="estimated")  # fmt: skip
     p.add_argument("--block", type=_positive_int, default=8, help="grid points per vmap block")
     _add_devices(p)
     _add_processes(p)
@@ -730,12 +741,15 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             on_step=on_step,
             on_stage=lambda s: bar.set_description(s), devices=args.devices, gait=args.gait,
             detector=args.detector, operating_point=args.operating_point,
+            tune_contact=args.tune_contact,
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
     timing = summary["timing_s"] if sim_s is None else {"simulate": sim_s, **summary["timing_s"]}
     print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items()))
     print(f"tuned {m['detector']}: {_format_params(m['params'])}")
+    if m.get("contact"):
+        print(f"contact estimate: {_format_params(m['contact'])}")
     print(summary["outcome"])
     if summary.get("operating_point"):
         print(summary["operating_point"])

@@ -127,3 +127,28 @@ def test_cpp_dynamic_contact_and_flags_equal_python(tmp_path):
     assert py["contact"].any() and (~py["contact"]).any()
     flags = runtime.detect_log(py, cfg)["slip"]
     np.testing.assert_array_equal(cols("slip").astype(bool), flags)
+
+
+def test_streaming_contact_and_detector_equal_the_batch_path():
+    """Python's one-sample-at-a-time contact (and the detector on it) = the batch estimate."""
+    cfg = runtime.load_config("hyq")
+    log = logs.normalize_log(cpp_data.sim_logs(samples=600)["sim7_joints"], "sim7", cfg.robot,
+                             cfg.contact_model)  # fmt: skip
+    det = runtime.StreamingDetector(cfg)
+    keys = ("t", "q", "qd", "tau", "gravity_b", "foot_pos_b", "foot_vel_b", "imu_gyro_b",
+            "imu_acc_b")  # fmt: skip
+    flags = np.zeros((600, 4), bool)
+    for k in range(600):  # no "contact" in the samples: the stream estimates it
+        flags[k] = det.step({key: log[key][k] for key in keys})
+    batch = runtime.detect_log(log, cfg)["slip"]
+    np.testing.assert_array_equal(flags, batch)
+    est = contact_stream(cfg, log)
+    np.testing.assert_array_equal(est, log["contact"])
+
+
+def contact_stream(cfg, log):
+    s = contact.StreamingContact(cfg.robot, cfg.contact)
+    out = np.zeros(log["contact"].shape, bool)
+    for k in range(out.shape[0]):
+        out[k] = s.step({key: log[key][k] for key in ("t", "q", "qd", "tau", "gravity_b")})[0]
+    return out

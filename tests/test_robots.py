@@ -260,3 +260,22 @@ def test_mujoco_model_of_every_shipped_robot_loads_in_mjx():
         with warnings.catch_warnings():
             warnings.simplefilter("error")
             mjx.put_model(model)
+
+
+def test_robot_check_reports_contact_agreement_and_fails_on_a_bad_contact(go1_walk):
+    """``robot check``'s crawl and trot contact lines: pass with the robot's default estimate,
+    fail plainly with a deliberately bad one (touch-down at twice the robot's weight)."""
+    from jaxslip.model import contact
+
+    for model, passes in ((None, True),
+                          (contact.default_contact_params(GO1)._replace(
+                              f_on_n=2 * GO1.mass_kg * GO1.gravity_mps2), False)):  # fmt: skip
+        lines = []
+        rep = robot_check._Report(lines.append, [])
+        robot_check._walk_checks(GO1, 2.5, rep, walked=go1_walk, contact_model=model)
+        text = "\n".join(lines)
+        assert "crawl contact" in text and "trot contact" in text, text
+        failed = [name for name in rep.failed if name.endswith("contact")]
+        assert (failed == []) == passes, (model, text)
+        if not passes:
+            assert failed == ["crawl contact", "trot contact"], text

@@ -126,12 +126,12 @@ def _contact_model(params, robot) -> str:
 
     if params is None:
         zeros = _array(np.zeros(schema.NUM_JOINTS))
-        return "{false, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, " + ", ".join([zeros] * 3) + "}"
+        return "{false, " + "0.0, " * 9 + ", ".join([zeros] * 3) + "}"
     rc = 1.0 / (2.0 * math.pi * float(params.cutoff_hz))  # as contact._lowpass_gain
     terms = [np.nan_to_num(np.asarray(getattr(robot, f"joint_{k}"), np.float64))
              for k in robot_mod.JOINT_TERMS]  # fmt: skip
     values = [params.f_on_n, params.f_off_n, params.height_max_m, rc, params.bias_time_s,
-              params.f_learn_n, contact.FRICTION_SPEED_RADPS,
+              params.f_learn_n, params.planned_gain, contact.FRICTION_SPEED_RADPS,
               contact.STANCE_HEIGHT_TIME_S]  # fmt: skip
     return ("{true, " + ", ".join(_double(float(v)) for v in values) + ", "
             + ", ".join(_array(x) for x in terms) + "}")  # fmt: skip

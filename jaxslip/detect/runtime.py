@@ -448,18 +448,30 @@ class StreamingDetector:
 
         det = StreamingDetector(load_config("tuned.json"))
         flags = det.step({"t": t, "contact": c, "foot_pos_b": p, ...})  # the detector's inputs
+
+    A sample without ``contact`` but with ``q``, ``qd``, ``tau`` (and
+    ``gravity_b``, ``stance_planned`` where the robot has them) gets it from
+    the config's dynamic contact estimate (``model.contact.StreamingContact``,
+    the batch estimate's program), with the flag gate's ``contact_force_ratio``.
     """
 
-    __slots__ = ("config", "stepper", "_step")
+    __slots__ = ("config", "stepper", "_step", "contact")
 
     def __init__(self, config: Config):
         self.config = config
         self.stepper = config.det.stream(config.params)
         self._step = self.stepper.step
+        self.contact = None
+        if config.contact is not None:
+            from jaxslip.model.contact import StreamingContact
+
+            self.contact = StreamingContact(config.robot, config.contact)
 
     def reset(self) -> None:
         """Forgets the detector's state; the next sample starts a new stream."""
         self.stepper.reset()
+        if self.contact is not None:
+            self.contact.reset()
 
     def step(self, sample: Mapping[str, Any]) -> np.ndarray:
         """Processes one time step.
@@ -473,6 +485,9 @@ class StreamingDetector:
         Returns:
           (4,) bool slip flags β (LF, RF, LH, RH), a read-only array.
         """
+        if "contact" not in sample and self.contact is not None:
+            contact, ratio = self.contact.step(sample)
+            sample = {**sample, "contact": contact, "contact_force_ratio": ratio}
         return _FLAG_PATTERNS[self._step(sample)]
 
     def __getattr__(self, name):

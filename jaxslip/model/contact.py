@@ -29,6 +29,7 @@ from jaxslip.robots.robot import Chain, Robot
 
 __all__ = [
     "ContactParams",
+    "StreamingContact",
     "default_contact_params",
     "dynamic_contact",
     "estimate_contact",
@@ -553,3 +554,46 @@ def estimate_log(robot: Robot, model, log: dict):
     for _ in range(jnp.ndim(log["q"]) - 2):
         fn = jax.vmap(fn)
     return fn(*(log[k] for k in keys))
+
+
+class StreamingContact:
+    """The dynamic contact estimate one sample at a time (a 1 kHz loop; SPEC §3).
+
+    The same ``contact_step`` as ``dynamic_contact`` (one jit-compiled float64
+    program), so its contact equals the batch estimate's on the same samples.
+
+    Example::
+
+        est = StreamingContact(robot, params)
+        contact, ratio = est.step({"t": t, "q": q, "qd": qd, "tau": tau, "gravity_b": g})
+    """
+
+    def __init__(self, robot: Robot, params: ContactParams):
+        self.robot, self.params = robot, params
+        self._state = None
+        self._init = jax.jit(lambda p, s: contact_init(robot, p, s))
+        self._step = jax.jit(lambda p, st, s: contact_step(robot, p, st, s))
+
+    def reset(self) -> None:
+        """Forgets the state: the next sample starts a new log."""
+        self._state = None
+
+    def step(self, sample: dict) -> tuple[np.ndarray, np.ndarray]:
+        """One sample (``t``, ``q``, ``qd``, ``tau``, optional ``gravity_b``, ``stance_planned``).
+
+        Returns:
+          (contact (4,) bool, the flag gate's ratio (4,) float64, ``gate_ratio``).
+        """
+        with jax.enable_x64(True):
+            x = {k: jnp.asarray(sample[k], jnp.float64) for k in ("t", "q", "qd", "tau")}
+            g = sample.get("gravity_b")
+            x["gravity_b"] = jnp.asarray(GRAVITY_DIRECTION_LEVEL if g is None else g, jnp.float64)
+            if sample.get("stance_planned") is not None:
+                x["stance_planned"] = jnp.asarray(sample["stance_planned"], jnp.float64)
+            p = ContactParams(*(jnp.asarray(v, jnp.float64) for v in self.params))
+            if self._state is None:
+                self._state = self._init(p, x)
+            self._state, (c, normal, height) = self._step(p, self._state, x)
+            ratio = np.where(np.asarray(height) < float(self.params.height_max_m),
+                             np.asarray(normal), 0.0) / float(self.params.f_on_n)  # fmt: skip
+            return np.asarray(c) > 0.5, ratio

@@ -21,12 +21,14 @@ from jaxslip import data, robots, schema, sharding
 from jaxslip.errors import InputError
 from jaxslip.model import contact as contact_model
 
-CONTACT_SOURCES = ("estimated", "true", "planned")
+CONTACT_SOURCES = ("estimated", "true", "planned", "fused")
 GAITS = ("crawl", "trot")
 _CONTACT_KEYS = {
     "estimated": ("q", "qd", "tau", "gravity_b"),
     "true": (),
     "planned": ("stance_planned",),
+    # the dynamic estimate told the gait's planned stance (SPEC §3; a log that carries it)
+    "fused": ("q", "qd", "tau", "gravity_b", "stance_planned"),
 }
 _FACTOR_KEYS = ("contact_true", "slip_label", "foot_mu", "stance_planned", "base_vel_w")
 # derived, not stored: ||F|| / F_min of the torque contact estimate (``contact_source``
@@ -208,6 +210,7 @@ def estimate_contact(
     rows: np.ndarray | None = None,
     source: str = "dataset",
     t: np.ndarray | None = None,
+    stance_planned=None,
 ):
     """Contact α from joint torques (SPEC §3) via ``jaxslip.model.contact``, chunked over rollouts.
 
@@ -231,6 +234,8 @@ def estimate_contact(
       rows: the rollouts to estimate (an index array; None: all N).
       source: the dataset's name, for the error.
       t: (T,) time stamps [s] (the dynamic estimate's dt).
+      stance_planned: (N, T, 4) the gait's planned stance, told to the dynamic
+        estimate (contact source "fused"); None: robot-only inputs.
 
     Returns:
       (M, T, 4) bool for M = len(rows) (or N); with ``with_ratio``,
@@ -243,6 +248,11 @@ def estimate_contact(
         chunk = 4 if jax.default_backend() == "cpu" else 256
     rows = np.arange(q.shape[0]) if rows is None else np.asarray(rows)
     inputs = {"q": q, "qd": qd, "tau": tau, "gravity_b": gravity_b}
+    if stance_planned is not None:
+        if not isinstance(f_min, contact_model.ContactParams):
+            raise InputError(source, "stance_planned", "the planned stance is told to the dynamic "
+                             "contact estimate only (not to a quasi-static F_min)")  # fmt: skip
+        inputs["stance_planned"] = stance_planned
     out, ratio = [], []
     for i in range(0, len(rows), chunk):
         r = rows[i : i + chunk]
@@ -251,7 +261,7 @@ def estimate_contact(
             contact, r_f, finite = _dynamic_contact_chunk(robot, f_min, with_ratio, t, **part)
         else:
             contact, r_f, finite = _contact_chunk(robot, float(f_min), with_ratio, **part)
-        bad = [k for k, ok in zip(inputs, np.asarray(finite), strict=True) if not ok]
+        bad = [k for k, ok in zip(inputs, np.asarray(finite), strict=False) if not ok]  # 4 checked
         if bad:
             raise InputError(source, bad[0], "NaN or inf in a valid rollout")
         out.append(np.asarray(contact))
@@ -279,15 +289,17 @@ def _contact_chunk(robot, f_min, with_ratio, q, qd, tau, gravity_b):
 
 
 @functools.partial(jax.jit, static_argnums=(0, 2))
-def _dynamic_contact_chunk(robot, params, with_ratio, t, q, qd, tau, gravity_b):
+def _dynamic_contact_chunk(robot, params, with_ratio, t, q, qd, tau, gravity_b,
+                           stance_planned=None):  # fmt: skip
     """``_contact_chunk`` of the dynamic estimate (``contact.dynamic_contact``)."""
 
-    def one(q1, qd1, tau1, g1):
-        log = {"t": t, "q": q1, "qd": qd1, "tau": tau1, "gravity_b": g1}
+    def one(q1, qd1, tau1, g1, planned):
+        log = {"t": t, "q": q1, "qd": qd1, "tau": tau1, "gravity_b": g1,
+               "stance_planned": planned}  # fmt: skip
         contact, normal, height, _ = contact_model.dynamic_contact(robot, params, log)
         return contact, contact_model.gate_ratio(params, normal, height)
 
-    contact, ratio = jax.vmap(one)(q, qd, tau, gravity_b)
+    contact, ratio = jax.vmap(one)(q, qd, tau, gravity_b, stance_planned)
     ratio = ratio.astype(jnp.float32) if with_ratio else None
     finite = jnp.stack([jnp.isfinite(x).all() for x in (q, qd, tau, gravity_b)])
     return contact, ratio, finite
@@ -377,10 +389,11 @@ def from_arrays(
     arrays["t"] = t
     _check_finite(arrays, source)
     ratio = None
-    if contact_source == "estimated":
+    if contact_source in ("estimated", "fused"):
+        planned = arrays_all["stance_planned"] if contact_source == "fused" else None
         contact = estimate_contact(
             robot, *(arrays_all[k] for k in _CONTACT_KEYS["estimated"]), contact_f_min,
-            with_ratio=RATIO in inputs, rows=rows, source=source, t=t,
+            with_ratio=RATIO in inputs, rows=rows, source=source, t=t, stance_planned=planned,
         )  # fmt: skip
         if RATIO in inputs:
             contact, ratio = contact
@@ -434,7 +447,8 @@ def load(
         ``contact_force_ratio`` is added where contact is estimated.
       contact_source: the detector's contact input: ``"estimated"`` from
         torques (SPEC §3, the default: what a robot has), ``"true"``
-        (simulator contact) or ``"planned"`` (the gait's stance phase).
+        (simulator contact), ``"planned"`` (the gait's stance phase) or ``"fused"``
+        (the dynamic estimate told the planned stance, SPEC §3).
       contact_f_min: the contact model of the estimate: F_min [N] of the quasi-static
         one, or the dynamic one's ``contact.ContactParams`` (None: the dynamic one
         with the dataset robot's defaults, ``contact.default_contact_params``).

@@ -13,6 +13,7 @@ import numpy as np
 from jaxslip import data, files, sharding
 from jaxslip.detect import core, registry, runtime
 from jaxslip.errors import InputError
+from jaxslip.tune import contact as contact_tuner
 from jaxslip.tune import dataset, evaluate, operating, report, sweep, tuner
 from jaxslip.tune.dataset import take
 
@@ -85,6 +86,8 @@ def tune_dataset(
     gait: str | None = None,
     detector: str = "thesis",
     operating_point: str = "tuned",
+    tune_contact: bool = False,
+    contact_config: "contact_tuner.ContactTunerConfig | None" = None,
 ) -> dict:
     """Tunes a detector on a dataset, exports the SPEC §12 config, optionally writes the report.
 
@@ -118,6 +121,12 @@ def tune_dataset(
         event-level criterion of ``jaxslip.tune.operating`` (per gait, ≤ 1
         false alarm per leg-minute, F1 kept, highest event recall), recorded in the
         provenance (``operating_point``).
+      tune_contact: first tune the dynamic contact estimate's parameters against
+        ``contact_true`` on the same training / validation split
+        (``jaxslip.tune.contact``; ``contact_source`` "estimated" only), starting
+        from ``contact_f_min`` (a ``ContactParams``) or the robot's defaults; the
+        detector is then tuned on the tuned estimate, and the config carries it.
+      contact_config: the contact tuner's settings (``ContactTunerConfig``).
 
     Several processes (``sharding.initialize``): every process loads the whole
     dataset and runs the same tuning on the job's mesh (``sharding.job_mesh``:
@@ -150,11 +159,22 @@ def tune_dataset(
     if report_dir is not None:  # the reference methods the dataset has inputs for
         available = _available(data_dir)
         inputs += [k for k in report.reference_inputs() if k not in inputs and k in available]
-    loaded = _load(data_dir, inputs, contact_source, contact_f_min)
+    if tune_contact and contact_source != "estimated":
+        raise InputError("tune", "tune_contact", "needs the contact estimated from the torques "
+                         f"(contact source 'estimated', got {contact_source!r})")  # fmt: skip
+    raw = _CONTACT_RAW if tune_contact else ()
+    loaded = _load(data_dir, inputs, contact_source, contact_f_min, raw)
     loaded = dataset.select_gait(loaded, gait, _name(data_dir))
     contact_f_min, robot = loaded.contact_f_min, loaded.robot
     n = dataset.n_rollouts(loaded.batch)
     tr, va = dataset.split_rollouts(n, val_fraction, split_seed)
+    contact_record = None
+    if tune_contact:
+        stage("tuning the contact estimate")
+        t_contact = time.perf_counter()
+        loaded, contact_record = _tune_contact(loaded, tr, va, contact_config, inputs)
+        contact_f_min = loaded.contact_f_min
+        t_start += time.perf_counter() - t_contact  # "load" stays the load; "contact" apart
     train, val = take(loaded.batch, tr), take(loaded.batch, va)
     init = core.make_params(det) if init is None else init
     t_loaded = time.perf_counter()
@@ -215,6 +235,7 @@ def tune_dataset(
             },
             "validation_metrics": result.val_metrics,
             "operating_point": {"criterion": "tuned"} if chosen is None else chosen.record,
+            "contact": _contact_provenance(contact_f_min, contact_record),
             "versions": data.versions(),
             "device": data.device_info(mesh),
         }
@@ -229,6 +250,8 @@ def tune_dataset(
         "tune": t_tuned - t_loaded,
         "calibrate_and_validate": time.perf_counter() - t_tuned - (t_chosen - t_calibrated),
     }
+    if contact_record is not None:
+        provenance["timing_s"]["contact"] = contact_record["seconds"]
     if chosen is not None:
         provenance["timing_s"]["operating_point"] = t_chosen - t_calibrated
     cfg = tuner.to_config(det, params, contact_f_min, provenance, robot)
@@ -257,6 +280,45 @@ def tune_dataset(
         if sharding.is_lead():
             report.write_report(report_dir, summary, report.figures(result, comparison))
     return _sanitize(summary)
+
+
+_CONTACT_RAW = ("q", "qd", "tau", "gravity_b")
+
+
+def _tune_contact(loaded: dataset.Loaded, tr, va, config, inputs):
+    """``loaded`` with its contact (and flag-gate ratio) re-estimated by the tuned contact model."""
+    from jaxslip.model import contact as contact_model
+
+    t = loaded.batch.t
+    arrays = {k: loaded.extra[k] for k in _CONTACT_RAW} | {"contact_true": loaded.batch.stance}
+    init = loaded.contact_f_min
+    if not isinstance(init, contact_model.ContactParams):
+        init = None  # a quasi-static F_min: start from the robot's dynamic defaults
+    tuned, record = contact_tuner.tune_contact(
+        loaded.robot, {k: v[tr] for k, v in arrays.items()}, {k: v[va] for k, v in arrays.items()},
+        t, loaded.factors["gait"][va], init=init, config=config,
+    )  # fmt: skip
+    with_ratio = dataset.RATIO in inputs
+    est = dataset.estimate_contact(loaded.robot, *(arrays[k] for k in _CONTACT_RAW), tuned,
+                                   with_ratio=with_ratio, t=t)  # fmt: skip
+    log = dict(loaded.batch.log)
+    log["contact"], ratio = est if with_ratio else (est, None)
+    if ratio is not None:
+        log[dataset.RATIO] = ratio
+    extra = {k: v for k, v in loaded.extra.items() if k not in _CONTACT_RAW}
+    return loaded._replace(batch=loaded.batch._replace(log=log), contact_f_min=tuned,
+                           extra=extra), record  # fmt: skip
+
+
+def _contact_provenance(model, record) -> dict:
+    """What the config records of its contact estimate: the model, and its tuning if any."""
+    from jaxslip.model import contact as contact_model
+
+    if not isinstance(model, contact_model.ContactParams):
+        return {"model": "quasi-static ||F|| > contact_f_min (SPEC §3, zero q̈)"}
+    out = {"model": "dynamic (SPEC §3; jaxslip.model.contact.dynamic_contact)"}
+    out["tuning"] = record if record is not None else "none: the given or the robot's defaults"
+    return out
 
 
 def evaluate_dataset(
