@@ -25,18 +25,19 @@ def test_shipped_configs_are_the_robots_estimators_with_provenance():
         chosen = prov["operating_point"]["chosen_values"]
         assert float(cfg.params.min_duration_s) == chosen["min_duration_s"]
         assert float(cfg.params.flag_contact_fraction) == chosen["flag_contact_fraction"]
-        held = prov["held_out"]
-        seeds = {held["data"]["seed"], prov["operating_point"]["data"]["seed"],
-                 prov["source_provenance"]["data"]["seed"]}  # fmt: skip
-        assert len(seeds) == 3  # tuned, operating point and held-out: three seeds
-        for gait in ("all", "crawl", "trot"):
-            m = held["metrics"][gait]
+        held = prov["held_out"]  # issue 29: tuned on the GPU, held out on another seed
+        assert held["data"]["seed"] != prov["data"]["seed"]
+        assert cfg.contact is not None and prov["contact"]["tuning"]["result"]["params"] == {
+            k: float(v) for k, v in cfg.contact._asdict().items()}  # fmt: skip
+        for gait in ("crawl", "trot"):
+            m = held["per_gait"][gait]
             assert 0.0 < m["f1"] <= 1.0 and m["n_rollouts"] > 0
             assert m["false_alarms_per_min"] >= 0.0 and 0.0 < m["event_recall"] <= 1.0
-        assert (
-            held["metrics"]["crawl"]["n_rollouts"] + held["metrics"]["trot"]["n_rollouts"]
-            == held["metrics"]["all"]["n_rollouts"]
-        )
+            assert m["false_alarms_per_min"] == pytest.approx(
+                m["false_alarms_stance_per_min"] + m["false_alarms_swing_per_min"]
+            )
+            assert 0.95 < m["contact_agreement"]["stance"] <= 1.0
+            assert 0.95 < m["contact_agreement"]["swing"] <= 1.0
     package_data = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
     assert package_data["package-data"]["jaxslip.configs"] == ["*.json"]
 

@@ -50,8 +50,11 @@ def test_metrics_on_hand_made_flags():
     assert m["latency_ms_median"] == pytest.approx(4.0) and m["latency_ms_p95"] == pytest.approx(
         4.0
     )
-    stance_min = (4 * 6000 - 150) * DT / 60.0  # stance outside events, all legs
-    assert m["false_alarms_per_min"] == pytest.approx(2 / stance_min, rel=1e-5)
+    leg_min = 4 * 6000 * DT / 60.0  # every sample of every leg (SPEC §9)
+    assert m["false_alarms_per_min"] == pytest.approx(2 / leg_min, rel=1e-5)
+    assert m["false_alarms_stance_per_min"] == m["false_alarms_per_min"]
+    assert m["false_alarms_swing_per_min"] == 0.0 and m["short_slip_detections"] == 0
+    assert m["contact_agreement"] == {"stance": 1.0, "swing": None}  # no swing sample
     lf, rf = m["per_leg"]["LF"], m["per_leg"]["RF"]
     assert lf["precision"] == pytest.approx(1.0) and lf["false_alarms_per_min"] == 0.0
     assert rf["precision"] == pytest.approx(0.0) and rf["recall"] is None  # no positives on RF

@@ -38,6 +38,25 @@ EARLY_RULE = {
 METRICS_RTOL = 1e-6
 
 
+ALL_SAMPLES = {
+    k: np.array(v, float)
+    for k, v in json.loads((HERE / "all_samples_rule.json").read_text()).items()
+    if k.startswith("ds/")
+}
+
+
+def _old_false_alarms(m, batch, dt) -> float:
+    """The metric before 2026-12-23 from a stance-only (``valid=stance``) ``Metrics``."""
+    import jax
+
+    events = jax.vmap(jax.vmap(metrics.slip_events, in_axes=(1, None)), in_axes=(0, None))(
+        jnp.asarray(batch.label), dt)  # (N, 4, T)  # fmt: skip
+    stance = np.asarray(batch.stance)
+    outside_min = np.sum(stance & ~np.swapaxes(np.asarray(events), 1, 2)) * dt / 60.0
+    rises = float(m.false_alarms_stance_per_min) * np.sum(stance) * dt / 60.0
+    return (rises + float(m.short_slip_detections)) / outside_min
+
+
 @pytest.fixture(scope="module")
 def ref():
     with np.load(HERE / "reference.npz") as npz:
@@ -118,8 +137,9 @@ def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
             np.testing.assert_array_equal(flags, r(f"{cname}/{mode}/slip"), err_msg=cname + mode)
             if mode == "config":
                 flags_config[cname] = flags
-        # metrics: the old event rule (no early detections) gives the frozen numbers; SPEC §9's
-        # early-detection rule moves c3's event-level ones (early_rule.json says which and why)
+        # metrics: the old event rule (no early detections) over true-stance samples only (the
+        # metric before 2026-12-23) gives the frozen numbers; SPEC §9's early-detection rule
+        # moves c3's event-level ones (early_rule.json says which and why)
         old_rule = metrics.detection_metrics(
             flags_config[cname],
             batch.label,
@@ -128,13 +148,21 @@ def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
             metrics.MERGE_GAP_S,
             metrics.MIN_DURATION_S,
             0.0,
-        )
-        got = values(evaluate.metrics_dict(old_rule[1]))
-        np.testing.assert_allclose(got, r(f"{cname}/metrics"), rtol=METRICS_RTOL, equal_nan=True)
+            valid=batch.stance,
+        )[1]
+        got = values(evaluate.metrics_dict(old_rule))
+        frozen = r(f"{cname}/metrics")
+        np.testing.assert_allclose(got[:6], frozen[:6], rtol=METRICS_RTOL, equal_nan=True)
+        # the old false alarms: stance rises outside events (short-slip ones included) per
+        # stance-minute outside events; the new split counts the same rises
+        np.testing.assert_allclose(_old_false_alarms(old_rule, batch, dt), frozen[6],
+                                   rtol=METRICS_RTOL)  # fmt: skip
+        # SPEC §9 since 2026-12-23, every sample (all_samples_rule.json: a snapshot of this
+        # code, its note says how it was made; tied to the old numbers by the two checks above)
         key = f"ds/{name}/{cname}/metrics"
-        want = EARLY_RULE.get(key, ref[key])
         got = values(evaluate.evaluate_config(cfg, batch))
-        np.testing.assert_allclose(got, want, rtol=METRICS_RTOL, equal_nan=True, err_msg=key)
+        np.testing.assert_allclose(got, ALL_SAMPLES[key], rtol=METRICS_RTOL, equal_nan=True,
+                                   err_msg=key)  # fmt: skip
 
     # Focchi's rules through the protocol
     one = focchi.ONE_LEG
@@ -160,16 +188,21 @@ def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
     scale = tuner.signal_scales(det, params, tb)
     np.testing.assert_allclose(scale, r("tuner/scales"), rtol=2e-6)
     u = core.to_unconstrained(det, params)
+    stance_only = tb._replace(valid=tb.stance)  # the loss before 2026-12-23: true stance only
     for kind in loss_mod.LOSSES:
-        value, _ = loss_mod.loss(det, u, params, tb, jnp.float32(0.05), scale, kind)
+        value, _ = loss_mod.loss(det, u, params, stance_only, jnp.float32(0.05), scale, kind)
         np.testing.assert_allclose(value, r(f"tuner/loss_{kind}"), rtol=2e-4)
+        every, _ = loss_mod.loss(det, u, params, tb, jnp.float32(0.05), scale, kind)
+        assert np.isfinite(every)
+        if contact == "estimated":  # SPEC §9: flags in true swing count now
+            assert every != value
 
     # sweep counts
     g = sweep.parameter_grid(det, None, margin_m=(0.1, 0.3), eps_v_percentile=(80.0, 95.0),
                              eps_p=(0.0, 0.01), lowpass_cutoff_hz=(20.0,))  # fmt: skip
     np.testing.assert_array_equal(g.points, r("sweep/points"))
-    for mode in ("calibrated", "percentile"):
-        m = sweep.grid_metrics(g, g.points, batch, eps_v_mode=mode)
+    for mode in ("calibrated", "percentile"):  # counted over true stance, as before 2026-12-23
+        m = sweep.grid_metrics(g, g.points, batch._replace(valid=batch.stance), eps_v_mode=mode)
         np.testing.assert_array_equal(np.asarray(m.tp)[:, 0], r(f"sweep/{mode}/tp"))
         np.testing.assert_array_equal(np.asarray(m.fp)[:, 0], r(f"sweep/{mode}/fp"))
         np.testing.assert_allclose(np.asarray(m.f1)[:, 0], r(f"sweep/{mode}/f1"), rtol=1e-6)

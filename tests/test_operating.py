@@ -20,14 +20,16 @@ def test_rank_maximises_worst_gait_recall_under_the_false_alarm_target():
     nan = np.nan
     #              recall (crawl, trot)   false alarms / stance-min   F1
     rows = [
-        ((0.90, 0.80), (0.5, 0.9), (0.9, 0.9)),  # feasible, worst recall 0.80
+        ((0.90, 0.80), (0.5, 0.9), (0.85, 0.85)),  # as tuned; feasible, worst recall 0.80
         ((0.99, 0.97), (0.5, 1.5), (0.9, 0.9)),  # best recall, but trot over the target
         ((0.85, 0.85), (1.0, 0.2), (0.8, 0.8)),  # feasible, worst recall 0.85
         ((0.85, 0.85), (1.0, 0.2), (0.9, 0.8)),  # the same recall, higher F1: wins the tie
         ((0.70, nan), (0.1, 0.1), (0.9, nan)),  # trot without events: 0.70 bounds it
+        ((0.95, 0.95), (0.5, 0.5), (0.9, 0.396)),  # trot F1 collapsed (< 0.9 x 0.85): refused
     ]
     r, fa, f1 = (np.array([row[i] for row in rows]) for i in range(3))
     assert operating.rank(r, fa, f1) == (3, "feasible", 4)
+    assert operating.rank(r[[0, 5]], fa[[0, 5]], f1[[0, 5]]) == (0, "feasible", 1)
     # an exact tie down to the false alarms: the earlier point (as tuned first)
     assert operating.rank(r[[2, 2]], fa[[2, 2]], f1[[2, 2]])[0] == 0
 

@@ -81,7 +81,8 @@ def test_torque_contact_is_estimated_for_the_valid_rollouts_chunk_by_chunk(synth
     arrays["qd"] = rng.normal(0, 1.0, (n, steps, 12)).astype(np.float32)
     arrays["tau"] = rng.normal(0, 8.0, (n, steps, 12)).astype(np.float32)
     inputs = (*DET.inputs, dataset.RATIO)
-    loaded = dataset.from_arrays(arrays, inputs, "estimated")  # chunks of 4: rows 0-3, 4 6 7
+    # the quasi-static F_min of configs before 2026-12-23; chunks of 4: rows 0-3, 4 6 7
+    loaded = dataset.from_arrays(arrays, inputs, "estimated", hyq.contact_f_min_n)
     ok = arrays["valid"]
     force, alpha = jax.jit(contact_model.estimate_contact, static_argnums=0)(
         hyq, *(arrays[k][ok] for k in ("q", "qd", "tau", "gravity_b")), f_min=hyq.contact_f_min_n
@@ -92,6 +93,15 @@ def test_torque_contact_is_estimated_for_the_valid_rollouts_chunk_by_chunk(synth
     np.testing.assert_allclose(loaded.batch.log[dataset.RATIO],
                                contact_model.force_ratio(np.asarray(force), hyq.contact_f_min_n),
                                rtol=2e-6, atol=1e-6)  # fmt: skip
+    # the default, the dynamic estimate (SPEC §3), chunk by chunk = one call per rollout
+    dyn = dataset.from_arrays(arrays, inputs, "estimated")
+    params = contact_model.default_contact_params(hyq)
+    assert dyn.contact_f_min == params
+    log = {k: arrays[k][ok] for k in ("q", "qd", "tau", "gravity_b")} | {"t": arrays["t"]}
+    want, ratio = jax.jit(lambda x: contact_model.estimate_log(hyq, params, x))(log)
+    np.testing.assert_array_equal(dyn.batch.log["contact"], np.asarray(want))
+    # float32, chunked and vmapped apart: the forces to rounding (~2e-6 N/N seen)
+    np.testing.assert_allclose(dyn.batch.log[dataset.RATIO], ratio, rtol=1e-5, atol=2e-5)
     arrays["tau"][5, 7, 3] = np.nan  # rollout 5 is invalid: not read
     dataset.from_arrays(arrays, inputs, "estimated")
     arrays["tau"][6, 7, 3] = np.inf
@@ -395,7 +405,8 @@ def test_windows_start_where_the_whole_log_is(synth, name):
             [np.asarray(b)[r, s : s + length] for r, s in zip(rollout, start, strict=True)]
         )
         np.testing.assert_allclose(np.asarray(a, float), ref.astype(float), rtol=1e-9, atol=1e-12)
-    assert not np.asarray(sub.stance)[:, :50].any()  # burn-in out of the loss
+    assert not np.asarray(sub.valid)[:, :50].any()  # burn-in out of the loss (SPEC §9 mask)
+    assert np.asarray(sub.valid)[:, 50:].all()
 
 
 def test_windowed_tuning_improves_a_bad_start(synth):

@@ -148,8 +148,10 @@ def rank(recall: np.ndarray, false_alarms: np.ndarray, f1: np.ndarray) -> tuple[
     fa = _nan_to(false_alarms, 0.0)
     f1_mean = np.mean(_nan_to(f1, 0.0), axis=1)
     fa_mean = np.mean(fa, axis=1)
-    f1 = _nan_to(f1, 0.0)
-    feasible = np.all(fa <= fa_t, axis=1) & np.all(f1 >= F1_KEEP * f1[:1], axis=1)
+    f1 = np.asarray(f1, np.float64)
+    with np.errstate(invalid="ignore"):  # NaN F1 (a gait without positives) bounds nothing
+        collapsed = f1 < F1_KEEP * f1[:1]
+    feasible = np.all(fa <= fa_t, axis=1) & ~np.any(collapsed, axis=1)
     order = np.arange(recall.shape[0])
     if feasible.any():
         primary, rule = -r_min, "feasible"
