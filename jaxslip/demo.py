@@ -29,6 +29,7 @@ import numpy as np
 
 from jaxslip import data, files, robots, schema
 from jaxslip.errors import InputError
+from jaxslip.tune.contact import ContactTunerConfig
 
 DEFAULTS = {
     "train_rollouts": 16,
@@ -44,6 +45,9 @@ DEFAULTS = {
     "compare_thesis": True,  # also tune the thesis detector for the held-out table
     "robot": robots.DEFAULT,  # a shipped robot's name or a robot spec file
 }
+
+#: The contact estimate's tuning in the demo (``jaxslip.tune.contact``), CPU-sized.
+CONTACT_TUNER = ContactTunerConfig(steps=20, eval_every=10, batch_rollouts=2)
 
 SMALL_GRIDS = {  # grid searches small enough for a CPU demo
     "thesis": {"margin_m": (0.1, 0.3, 1.0), "eps_v_percentile": (90.0, 95.0, 99.0),
@@ -185,6 +189,7 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
         return pipeline.tune_dataset(
             str(out / "data_train"), str(out / name), str(out / report) if report else None,
             config, grid=grid, on_step=on_step, detector=detector,
+            tune_contact=report is not None, contact_config=CONTACT_TUNER,
         )  # fmt: skip
 
     det = s["detector"]
@@ -312,14 +317,18 @@ def _fmt(x):
 
 def _report_markdown(s, summary, held_out, times, test, pngs, out, det) -> str:
     cols = ("f1", "precision", "recall", "event_recall", "latency_ms_median",
-            "latency_ms_p95", "false_alarms_per_min")  # fmt: skip
+            "latency_ms_p95", "false_alarms_per_min", "false_alarms_swing_per_min",
+            "swing_flag_fraction")  # fmt: skip
     lines = [
         "# jaxslip demo report",
         "",
         f"Simulated `random`: {s['train_rollouts']} tuning rollouts (seed {s['seed']}) and "
         f"{s['test_rollouts']} held-out rollouts (seed {s['seed'] + 1}), {s['seconds']:g} s each; "
         f"{int(test['valid'].sum())}/{test['valid'].size} held-out rollouts valid. Contact "
-        "estimated from the joint torques (SPEC §3); metrics over true-stance samples (SPEC §9).",
+        "estimated from the joint torques by each config's contact estimate (SPEC §3; the "
+        "tuned one's tuned against the simulator's contact first); metrics over every sample, "
+        "swing included (SPEC §9): false alarms per leg-minute of walking, of them in swing, "
+        "and the share of flags in true swing.",
         "",
         "## Held-out rollouts",
         "",
@@ -329,6 +338,17 @@ def _report_markdown(s, summary, held_out, times, test, pngs, out, det) -> str:
     for name, m in held_out.items():
         gaits = [_fmt(m["per_gait"].get(g, {}).get("f1")) for g in ("crawl", "trot")]
         lines.append(f"| {name} | " + " | ".join([_fmt(m.get(c)) for c in cols] + gaits) + " |")
+    agree = [(name, m["contact_agreement"]) for name, m in held_out.items()
+             if m.get("contact_agreement")]  # fmt: skip
+    if agree:
+        lines += ["", "Contact estimate against the simulator's contact (share of true-stance "
+                  "samples in contact / of true-swing samples in swing):", ""]  # fmt: skip
+        seen = set()
+        for name, a in agree:
+            key = (a["stance"], a["swing"])
+            if key not in seen:  # configs that share a contact estimate, once
+                seen.add(key)
+                lines.append(f"- {name}: {_fmt(a['stance'])} / {_fmt(a['swing'])}")
     rows = [(name, m) for name, m in held_out.items() if "base_vel_rmse_mps" in m]
     if rows:
         lines += ["", "Base-velocity horizontal RMSE [m/s] (all / rollouts with ice / without):",

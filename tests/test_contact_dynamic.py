@@ -20,6 +20,7 @@ from jax.test_util import check_grads
 from jaxslip import logs, robot_check, robots
 from jaxslip.detect import export_cpp, runtime
 from jaxslip.model import contact
+from jaxslip.tune import dataset
 
 HYQ = robots.load("hyq")
 PARAMS = contact.default_contact_params(HYQ)
@@ -49,9 +50,15 @@ def test_dynamic_contact_agrees_with_true_contact_in_swing_and_stance(frozen, es
     old_stance, old_swing = robot_check.contact_agreement(old, truth)
     assert stance >= 0.99 and swing >= 0.97, (stance, swing)
     assert swing >= old_swing and stance >= old_stance - 0.005, (old_stance, old_swing)
-    for i in range(truth.shape[0]):  # every rollout, whatever its gait
-        s, w = robot_check.contact_agreement(dyn[i], truth[i])
-        assert s >= 0.98 and w >= 0.95, (i, frozen["gait"][i], s, w)
+    gaits = dataset.rollout_factors(frozen)["gait"]  # trot, crawl, trot
+    assert set(gaits) == {"crawl", "trot"}
+    for gait in ("crawl", "trot"):  # issue 29's targets, per gait
+        sel = gaits == gait
+        s, w = robot_check.contact_agreement(dyn[sel], truth[sel])
+        assert s >= 0.99 and w >= 0.97, (gait, s, w)
+        old_s, old_w = robot_check.contact_agreement(old[sel], truth[sel])
+        if gait == "trot":  # the swing leg's inertia read as ground force
+            assert old_w < 0.9 < w, (old_w, w)
 
 
 def test_quasi_static_path_is_unchanged(frozen):
