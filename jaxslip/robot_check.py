@@ -188,10 +188,13 @@ def estimate_contact(robot: Robot, walked: dict, contact_model=None) -> np.ndarr
 
 
 def contact_agreement(contact_est: np.ndarray, contact_true: np.ndarray) -> tuple[float, float]:
-    """(share of true-stance samples estimated in contact, of true-swing ones in swing)."""
-    est, true = np.asarray(contact_est, bool), np.asarray(contact_true, bool)
-    stance = (est & true).sum() / max(true.sum(), 1)
-    swing = (~est & ~true).sum() / max((~true).sum(), 1)
+    """(share of true-stance samples estimated in contact, of true-swing ones in swing).
+
+    SPEC §9's ``detect.metrics.contact_agreement``, pooled, as floats.
+    """
+    from jaxslip.detect import metrics
+
+    stance, swing = metrics.contact_agreement(contact_est, contact_true)["pooled"]
     return float(stance), float(swing)
 
 

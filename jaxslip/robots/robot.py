@@ -497,18 +497,9 @@ def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
             raise InputError(source, f"{field}.{key}", "unknown field")
     if "mass_kg" in obj and not (_is_number(obj["mass_kg"]) and obj["mass_kg"] > 0):
         raise InputError(source, f"{field}.mass_kg", "must be a number > 0")
-    joints = obj.get("joints", {})
-    if not isinstance(joints, dict):
-        raise InputError(source, f"{field}.joints", "must be a JSON object")
-    for key in joints:
-        if key not in JOINT_TERMS:
-            raise InputError(source, f"{field}.joints.{key}", "unknown field")
-        try:
-            arr = np.asarray(joints[key], np.float64)
-        except (TypeError, ValueError):
-            raise InputError(source, f"{field}.joints.{key}", "must be numbers") from None
-        if arr.shape != (schema.NUM_JOINTS,) or not np.all(np.isfinite(arr) & (arr >= 0)):
-            raise InputError(source, f"{field}.joints.{key}", "must be 12 finite numbers >= 0")
+    joint_shapes = dict.fromkeys(JOINT_TERMS, (schema.NUM_JOINTS,))
+    _check_arrays(obj.get("joints", {}), source, f"{field}.joints", joint_shapes,
+                  required=False, nonnegative=True)  # fmt: skip
     for key in ("name", "digest"):
         if not isinstance(obj[key], str) or not obj[key]:
             raise InputError(source, f"{field}.{key}", "must be a non-empty string")
@@ -519,22 +510,38 @@ def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
     for key in ("gravity_mps2", "foot_radius_m", "contact_f_min_n"):
         if not _is_number(obj[key]) or obj[key] < 0:
             raise InputError(source, f"{field}.{key}", "must be a number >= 0")
-    chain = obj["chain"]
-    if not isinstance(chain, dict):
-        raise InputError(source, f"{field}.chain", "must be a JSON object")
-    for key, shp in CHAIN_SHAPES.items():
-        if key not in chain:
-            raise InputError(source, f"{field}.chain.{key}", "missing")
-        try:
-            arr = np.asarray(chain[key], np.float64)
-        except (TypeError, ValueError):
-            raise InputError(source, f"{field}.chain.{key}", "must be numbers") from None
-        if arr.shape != shp or not np.all(np.isfinite(arr)):
-            raise InputError(source, f"{field}.chain.{key}", f"must be finite, shape {shp}")
-    for key in chain:
-        if key not in CHAIN_SHAPES:
-            raise InputError(source, f"{field}.chain.{key}", "unknown field")
+    _check_arrays(obj["chain"], source, f"{field}.chain", CHAIN_SHAPES)
     return _config_robot(json.dumps(obj, sort_keys=True))
+
+
+def _check_arrays(obj, source: str, field: str, shapes: dict, required: bool = True,
+                  nonnegative: bool = False) -> None:  # fmt: skip
+    """Checks a config's JSON object of named arrays (``shapes``: name -> shape).
+
+    Each is there (if ``required``), numbers, of its shape, finite (and >= 0 if
+    ``nonnegative``); no unknown name.
+
+    Raises:
+      InputError: naming ``source`` and ``field.key``.
+    """
+    if not isinstance(obj, dict):
+        raise InputError(source, field, "must be a JSON object")
+    for key, shp in shapes.items():
+        if key not in obj:
+            if required:
+                raise InputError(source, f"{field}.{key}", "missing")
+            continue
+        try:
+            arr = np.asarray(obj[key], np.float64)
+        except (TypeError, ValueError):
+            raise InputError(source, f"{field}.{key}", "must be numbers") from None
+        ok = arr.shape == shp and np.all(np.isfinite(arr)) and (not nonnegative or np.all(arr >= 0))
+        if not ok:
+            what = "finite and >= 0" if nonnegative else "finite"
+            raise InputError(source, f"{field}.{key}", f"must be {what}, shape {shp}")
+    for key in obj:
+        if key not in shapes:
+            raise InputError(source, f"{field}.{key}", "unknown field")
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxslip.detect import metrics
 from jaxslip.model import contact
 
 #: Arrays a contact tuning reads from a dataset.
@@ -113,9 +114,8 @@ def score(robot, params, arrays, t, gaits) -> tuple[float, dict]:
     per_gait = {}
     for g in sorted(set(gaits.tolist())):
         sel = gaits == g
-        e, tr = est[sel], truth[sel]
-        per_gait[g] = (float((e & tr).sum() / max(tr.sum(), 1)),
-                       float((~e & ~tr).sum() / max((~tr).sum(), 1)))  # fmt: skip
+        pooled = metrics.contact_agreement(est[sel], truth[sel])["pooled"]
+        per_gait[g] = tuple(float(x) for x in pooled)
     return min(0.5 * (a + b) for a, b in per_gait.values()), per_gait
 
 
