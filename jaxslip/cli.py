@@ -852,9 +852,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         args.allow_robot_mismatch,
     )  # fmt: skip
     files.write_json(pathlib.Path(args.json), out)
+    fa = " + ".join(f"{out[f'false_alarms_{k}_per_min'] or 0:.2f} {k}" for k in ("stance", "swing"))
+    agree = out.get("contact_agreement") or {}
+    contact = ", ".join(f"{100 * v:.2f} % of {k}" for k, v in agree.items() if v is not None)
     print(
         f"{args.data}: {out['n_rollouts']} valid rollouts ({out['n_invalid']} invalid skipped): "
-        f"F1 {out['f1'] or 0:.3f}, event recall {out['event_recall'] or 0:.3f}; wrote {args.json}"
+        f"F1 {out['f1'] or 0:.3f}, event recall {out['event_recall'] or 0:.3f}, false alarms "
+        f"per leg-minute {fa}, flags in true swing {100 * (out['swing_flag_fraction'] or 0):.1f} %"
+        + (f"; contact estimate agrees in {contact}" if contact else "")
+        + f"; wrote {args.json}"
     )
     return 0
 
