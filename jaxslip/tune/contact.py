@@ -159,7 +159,7 @@ def tune_contact(
     b = min(config.batch_rollouts, n)
 
     @jax.jit
-    def step(u, state, index, temperature):
+    def step(u, state, index, temperature, tr, t_j):  # the data as arguments, not constants
         def loss(u):
             batch = {k: v[index] for k, v in tr.items()}
             c = _run(robot, from_reals(u, base), batch, t_j, temperature)
@@ -180,7 +180,7 @@ def tune_contact(
     for k in range(config.steps):
         temp = config.temperature_start * ratio ** (k / max(config.steps - 1, 1))
         index = jnp.asarray(rng.choice(n, b, replace=False))
-        u, state, value = step(u, state, index, jnp.asarray(temp, dtype))
+        u, state, value = step(u, state, index, jnp.asarray(temp, dtype), tr, t_j)
         if (k + 1) % config.eval_every == 0 or k + 1 == config.steps:
             params = as_floats(u)
             s, per_gait = score(robot, params, val_j, t_j, val_gaits)
