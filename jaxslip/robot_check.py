@@ -68,7 +68,7 @@ def describe(robot: Robot, out: Callable[[str], None]) -> None:
         f"{robot.leg_length_m:.4f} m, foot radius {robot.foot_radius_m:.4f} m")  # fmt: skip
     out(
         f"  timestep {robot.timestep_s:g} s, gravity {robot.gravity_mps2:g} m/s^2; "
-        f"the model as prepared: {robot.spec_changes or 'the MJCF as it is'}"
+        f"the model as prepared: {'; '.join(robot.spec_changes) or 'the MJCF as it is'}"
     )
     from jaxslip.model import gait
 

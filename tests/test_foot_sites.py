@@ -151,3 +151,60 @@ def test_bad_foot_names_the_field(tmp_path, fields, edit_mjcf, field, text):
 def test_foot_and_foot_body_exclude_each_other(tmp_path):
     err = _error(tmp_path, _legs(foot="{u}_foot", foot_body="{u}_calf"), edit_mjcf=None)
     assert err.field == "legs.LF.foot_body" and "not both" in err.problem
+
+
+def _vendor(xml: str) -> str:
+    """Go1 as vendor MJCFs come: no foot sites, unnamed foot spheres, a visual mesh whose file
+    is not there, and the trunk's inertia as ``fullinertia``."""
+    out, n = re.subn(r'<geom name="(FL|FR|RL|RR)_foot" type="sphere"', '<geom type="sphere"',
+                     _no_sites(xml))  # fmt: skip
+    assert n == 4
+    w, x, y, z = (-0.00342088, 0.705204, 0.000106698, 0.708996)
+    q = np.array([w, x, y, z]) / np.linalg.norm([w, x, y, z])
+    w, x, y, z = q
+    rot = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])  # fmt: skip
+    full = rot @ np.diag([0.0716565, 0.0630105, 0.0168101]) @ rot.T
+    values = " ".join(f"{v:.17g}" for v in (*np.diag(full), full[0, 1], full[0, 2], full[1, 2]))
+    trunk = ('<inertial pos="0.0223 0.002 -0.0005" quat="-0.00342088 0.705204 0.000106698 '
+             '0.708996" mass="5.204" diaginertia="0.0716565 0.0630105 0.0168101" />')  # fmt: skip
+    assert trunk in out
+    out = out.replace(trunk, f'<inertial pos="0.0223 0.002 -0.0005" mass="5.204" '
+                      f'fullinertia="{values}" /><geom type="mesh" mesh="trunk_mesh" '
+                      'contype="0" conaffinity="0" />')  # fmt: skip
+    return out.replace("<worldbody>", '<asset><mesh name="trunk_mesh" file="no/such/trunk.obj" '
+                       "/></asset>\n  <worldbody>", 1)  # fmt: skip
+
+
+def test_vendor_mjcf_without_sites_names_or_meshes_loads(tmp_path):
+    """Unnamed foot spheres are named, missing meshes dropped, fullinertia replaced."""
+    path = _copy_spec(tmp_path, "go1", edit_spec=_legs(foot_body="{u}_calf"), edit_mjcf=_vendor)
+    mine = robots.load(path)
+    assert mine.foot_geoms == tuple(f"{UNITREE[leg]}_calf_foot" for leg in ("LF", "RF", "LH", "RH"))
+    changes = "; ".join(mine.spec_changes)
+    assert "mesh and texture files not found" in changes and "1 mesh geoms" in changes
+    assert "named the foot sphere of body 'FL_calf' 'FL_calf_foot'" in changes
+    for name, a, b in zip(GO1.chain._fields, mine.chain, GO1.chain, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9, err_msg=name)
+    assert mine.mass_kg == pytest.approx(GO1.mass_kg, abs=1e-9)
+    np.testing.assert_allclose(mine.inertia_nominal_b, GO1.inertia_nominal_b, rtol=0, atol=1e-7)
+    pos_err, jac_err = robot_check.kinematics_error(mine, samples=20)
+    assert pos_err <= 1e-9 and jac_err <= 1e-9
+
+    # a body whose mass comes from its (missing) meshes cannot be loaded: the error says why
+    def no_inertial(xml):
+        out = re.sub(r'<inertial pos="0.0223 0.002 -0.0005" mass="5.204" fullinertia="[^"]*" />',
+                     "", _vendor(xml))  # fmt: skip
+        assert "fullinertia" not in out
+        return out
+
+    path = _copy_spec(tmp_path / "x", "go1", edit_spec=_legs(foot_body="{u}_calf"),
+                      edit_mjcf=no_inertial)  # fmt: skip
+    with pytest.raises(InputError) as err:
+        robots.load(path)
+    assert err.value.source == str(path.with_name("go1.xml"))  # the MJCF is at fault
+    assert "body 'trunk' takes its mass from mesh geoms" in err.value.problem
+    assert "no/such/trunk.obj" in err.value.problem

@@ -734,12 +734,14 @@ def _feet(model, spec: dict, source: str) -> list[dict]:
       whose centre must be there).
 
     A derived site is named after the geom or body it comes from (``<name>_site``
-    where the MJCF has a site of that name already); ``prepare_mjcf`` adds it.
+    where the MJCF has a site of that name already); ``prepare_mjcf`` adds it. An
+    unnamed sphere of a ``foot_body`` is named ``<body>_foot`` in the prepared MJCF.
 
     Returns:
-      per leg (jaxslip's order) a dict: ``site`` and ``geom`` (names) and, for a
-      derived site, ``body`` (name), ``pos`` (in the body's frame) and ``rule``
-      (where it was put, for ``spec_changes``).
+      per leg (jaxslip's order) a dict: ``site`` and ``geom`` (names), ``gid`` (the
+      geom's id in ``model``) and, for a derived site, ``body`` (name), ``pos`` (in
+      the body's frame), ``rule`` (where it was put, for ``spec_changes``) and
+      ``name_geom`` (the body's only sphere has no name: ``geom`` is given to it).
 
     Raises:
       InputError: no foot given, a named site, geom or body missing, a foot geom
@@ -749,7 +751,7 @@ def _feet(model, spec: dict, source: str) -> list[dict]:
 
     obj, sphere = mujoco.mjtObj, mujoco.mjtGeom.mjGEOM_SPHERE
     taken = {model.site(s).name for s in range(model.nsite)}
-    used = {}
+    used, renamed = {}, {}  # renamed: a name given to an unnamed foot sphere -> (body, geom id)
     out = []
     for leg in schema.LEGS:
         entry, where = spec["legs"][leg], f"legs.{leg}"
@@ -773,15 +775,18 @@ def _feet(model, spec: dict, source: str) -> list[dict]:
             spheres = [g for g in range(model.ngeom)
                        if model.geom_bodyid[g] == bid and model.geom_type[g] == sphere]  # fmt: skip
             if geom is None:
-                if len(spheres) != 1 or not model.geom(spheres[0]).name:
-                    have = (f"{len(spheres)} sphere geoms" if len(spheres) > 1 else
-                            "an unnamed sphere geom (name it in the MJCF)" if spheres else
-                            "no sphere geom")  # fmt: skip
+                if len(spheres) != 1:
+                    have = f"{len(spheres)} sphere geoms" if spheres else "no sphere geom"
                     raise InputError(source, f"{where}.foot_geom", f"missing: body {body!r} "
                                      f'has {have}; add foot_geom = "..." (the foot\'s sphere '
                                      f"geom) to [{where}]{hint}")  # fmt: skip
                 geom = model.geom(spheres[0]).name
-        gid = mujoco.mj_name2id(model, obj.mjOBJ_GEOM, geom)
+                if not geom:  # an unnamed sphere (vendor MJCFs): named in the prepared MJCF
+                    geom = _free_name(model, obj.mjOBJ_GEOM, f"{body}_foot")
+                    renamed[geom] = (body, int(spheres[0]))
+        gid = (
+            renamed[geom][1] if geom in renamed else mujoco.mj_name2id(model, obj.mjOBJ_GEOM, geom)
+        )
         if gid < 0:
             dflt = (" (foot_geom defaults to the foot site's name: give foot_geom = "
                     '"..." in [' + where + "])") if geom == site else ""  # fmt: skip
@@ -794,7 +799,7 @@ def _feet(model, spec: dict, source: str) -> list[dict]:
                              f"{used[geom]}'s foot already")  # fmt: skip
         used[geom] = leg
         if site is not None:
-            out.append({"site": site, "geom": geom})
+            out.append({"site": site, "geom": geom, "gid": gid})
             continue
         if body is None:
             bid, pos, name = int(model.geom_bodyid[gid]), model.geom_pos[gid], geom
@@ -821,7 +826,18 @@ def _feet(model, spec: dict, source: str) -> list[dict]:
             name += "_site"
         taken.add(name)
         out.append({"site": name, "geom": geom, "body": model.body(bid).name,
-                    "pos": np.asarray(pos, np.float64).copy(), "rule": rule})  # fmt: skip
+                    "pos": np.asarray(pos, np.float64).copy(), "rule": rule, "gid": gid,
+                    "name_geom": geom in renamed})  # fmt: skip
+    return out
+
+
+def _free_name(model, kind, name: str) -> str:
+    """``name``, or ``name`` + ``_N`` for the first N that no object of ``kind`` has."""
+    import mujoco
+
+    out, n = name, 1
+    while mujoco.mj_name2id(model, kind, out) >= 0:
+        out, n = f"{name}_{n}", n + 1
     return out
 
 
@@ -851,18 +867,13 @@ def _prepare(spec: dict, source: str) -> tuple[str, list[str], list[dict]]:
     import mujoco
 
     path = pathlib.Path(source).parent / spec["mjcf"]
-    try:
-        mspec = mujoco.MjSpec.from_file(os.fspath(path))
-        model = mspec.compile()
-    except Exception as err:  # noqa: BLE001 - MuJoCo raises ValueError and others
-        raise InputError(os.fspath(path), None, f"cannot load MJCF: {err}") from None
+    mspec, model, changes = _load_mjcf(path)
     legs_feet = _feet(model, spec, source)
     foot_geoms = [f["geom"] for f in legs_feet]
     derived = [f for f in legs_feet if "body" in f]
     ground = spec["ground"]
-    changes = []
     gid_ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, ground)
-    feet = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in foot_geoms}
+    feet = {f["gid"] for f in legs_feet}
 
     def collides(a, b):
         return bool(model.geom_contype[a] & model.geom_conaffinity[b]) or bool(
@@ -879,7 +890,7 @@ def _prepare(spec: dict, source: str) -> tuple[str, list[str], list[dict]]:
     physics = {**PHYSICS, **spec["physics"]}
     opt_changes = _physics_changes(model, physics)
     meshes = [g for g in others if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]
-    if ok_contacts and not opt_changes and not meshes and not derived:
+    if ok_contacts and not opt_changes and not meshes and not derived and not changes:
         return path.read_text(), changes, legs_feet
     # edit the model: explicit inertials first, so that no geom change moves a mass
     for body in mspec.bodies[1:]:
@@ -889,12 +900,19 @@ def _prepare(spec: dict, source: str) -> tuple[str, list[str], list[dict]]:
         body.ipos = b.ipos.copy()
         body.iquat = b.iquat.copy()
         body.inertia = b.inertia.copy()
+        body.fullinertia = np.full(6, np.nan)  # the compiled diagonal form replaces it
     for f in derived:
+        if f.get("name_geom"):
+            (sph,) = [
+                g for g in mspec.body(f["body"]).geoms if g.type == mujoco.mjtGeom.mjGEOM_SPHERE
+            ]
+            sph.name = f["geom"]
+            changes.append(f"named the foot sphere of body {f['body']!r} {f['geom']!r}")
         mspec.body(f["body"]).add_site(name=f["site"], pos=f["pos"], size=[0.01, 0.0, 0.0])
         pos = ", ".join(f"{x:.6g}" for x in f["pos"])
         changes.append(f"added the foot site {f['site']!r} on body {f['body']!r} at ({pos}) m "
                        f"({f['rule']})")  # fmt: skip
-    keep = {model.geom(g).name for g in feet} | ({ground} if gid_ground >= 0 else set())
+    keep = set(foot_geoms) | ({ground} if gid_ground >= 0 else set())
     dropped = 0
     for geom in list(mspec.geoms):
         if geom.name in keep:
@@ -909,7 +927,7 @@ def _prepare(spec: dict, source: str) -> tuple[str, list[str], list[dict]]:
     if dropped:
         changes.append(f"dropped {dropped} mesh geoms (masses kept as explicit inertials)")
     for geom in mspec.geoms:
-        if geom.name in {model.geom(g).name for g in feet}:
+        if geom.name in foot_geoms:
             geom.contype, geom.conaffinity, geom.condim, geom.priority = 1, 0, 3, 1
     if gid_ground < 0:
         mspec.worldbody.add_geom(name=ground, type=mujoco.mjtGeom.mjGEOM_PLANE,
@@ -928,6 +946,61 @@ def _prepare(spec: dict, source: str) -> tuple[str, list[str], list[dict]]:
         return mspec.to_xml(), changes, legs_feet
     except Exception as err:  # noqa: BLE001
         raise InputError(os.fspath(path), None, f"cannot prepare MJCF: {err}") from None
+
+
+def _load_mjcf(path: pathlib.Path):
+    """(MjSpec, compiled model, changes) of an MJCF file.
+
+    A vendor MJCF whose mesh or texture files are not beside it still loads where
+    every body with mesh geoms has an explicit ``<inertial>`` (the meshes would be
+    dropped anyway: only the foot spheres collide): meshes, mesh geoms and
+    textures are dropped before compiling, and the change says so.
+
+    Raises:
+      InputError: the MJCF cannot be read, naming the file and what is missing.
+    """
+    import mujoco
+
+    try:
+        mspec = mujoco.MjSpec.from_file(os.fspath(path))
+    except Exception as err:  # noqa: BLE001 - MuJoCo raises ValueError and others
+        raise InputError(os.fspath(path), None, f"cannot load MJCF: {err}") from None
+    try:
+        return mspec, mspec.compile(), []
+    except Exception as err:  # noqa: BLE001
+        first = err
+    if not (mspec.meshes or mspec.textures):
+        raise InputError(os.fspath(path), None, f"cannot load MJCF: {first}")
+    mspec = mujoco.MjSpec.from_file(os.fspath(path))  # afresh: a failed compile leaves state
+    mesh = mujoco.mjtGeom.mjGEOM_MESH
+    for body in mspec.bodies[1:]:
+        if any(g.type == mesh for g in body.geoms) and not body.explicitinertial:
+            raise InputError(os.fspath(path), None, f"cannot load MJCF: {first}; body "
+                             f"{body.name!r} takes its mass from mesh geoms: keep the mesh "
+                             "files beside the MJCF, or give the body an <inertial>")  # fmt: skip
+    n_geoms = 0
+    for geom in list(mspec.geoms):
+        if geom.type == mesh:
+            mspec.delete(geom)
+            n_geoms += 1
+    textured = {m.name for m in mspec.materials if any(m.textures)}
+    for geom in mspec.geoms:
+        if geom.material in textured:
+            geom.material = ""
+    for item in [
+        *mspec.meshes,
+        *mspec.textures,
+        *(m for m in mspec.materials if m.name in textured),
+    ]:
+        mspec.delete(item)
+    try:
+        model = mspec.compile()
+    except Exception as err:  # noqa: BLE001
+        raise InputError(os.fspath(path), None, f"cannot load MJCF: {first} (and without "
+                         f"its meshes and textures: {err})") from None  # fmt: skip
+    return mspec, model, [f"mesh and texture files not found ({first}): {n_geoms} mesh geoms, "
+                          "the meshes and textures dropped before loading (every such body has "
+                          "an explicit inertial)"]  # fmt: skip
 
 
 def _name_id(model, kind, name: str, source: str, field: str) -> int:
