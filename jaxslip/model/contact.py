@@ -1,5 +1,11 @@
 """Contact estimation from joint torques (SPEC §3, thesis eq. 4.2.7-4.2.8).
 
+Two estimates: the thesis's quasi-static one (``estimate_contact``, zero joint
+accelerations, ||F|| > F_min; configs before 2026-12-23), below, and the
+dynamic one (``dynamic_contact``: q̈ from q̇ through the leg's RNEA with the
+joints' armature, damping and friction, a learnt torque bias, foot height and
+hysteresis; section "dynamic estimate"), which holds in fast swing.
+
 With the joint accelerations set to zero and the only external force on a leg
 being the ground reaction force (GRF) on its foot, the actuated rows of the
 equations of motion (thesis eq. 3.2.1) give, per leg i,
@@ -66,14 +72,14 @@ def _leg_terms(
     gravity_b: jax.Array,
     leg: Chain,
     qdd_leg: jax.Array | None = None,
-    omega_b: jax.Array | None = None,
-) -> tuple[jax.Array, jax.Array]:
-    """Inverse-dynamics torques and foot Jacobian of one leg, everything in B.
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Inverse-dynamics torques, foot Jacobian and foot of one leg, trunk fixed, in B.
 
-    A recursive Newton-Euler pass over the 3-link chain. The trunk's linear
-    acceleration minus gravity enters as the base's acceleration ``-gravity_b``
-    (pass the specific force f = a - g to account for a moving trunk), its
-    angular velocity as ``omega_b`` (the gyro; None: 0, the trunk fixed).
+    A recursive Newton-Euler pass over the 3-link chain; gravity enters as an
+    upward acceleration -g of the base. (With the trunk's IMU instead — specific
+    force for -g, the gyro as the base's angular velocity — the contact estimate
+    agreed with true contact no better on HyQ and Go1 rollouts, 2026-12-23, so the
+    trunk stays fixed.)
 
     Args:
       q_leg: (3,) joint angles HAA, HFE, KFE [rad].
@@ -82,7 +88,6 @@ def _leg_terms(
         trunk's specific force.
       leg: one leg's slice of ``robot.chain`` (no leading leg axis).
       qdd_leg: (3,) joint accelerations [rad/s^2]; None: zero (quasi-static, SPEC §3).
-      omega_b: (3,) trunk angular velocity in B [rad/s]; None: zero.
 
     Returns:
       (tau (3,) [Nm], J (3, 3) [m/rad], foot (3,) [m]): M(q) qdd + h(q, qd) of
@@ -93,7 +98,7 @@ def _leg_terms(
     dtype = q_leg.dtype
     rot = jnp.eye(3, dtype=dtype)
     origin = jnp.zeros(3, dtype=dtype)
-    omega = jnp.zeros(3, dtype=dtype) if omega_b is None else omega_b
+    omega = jnp.zeros(3, dtype=dtype)
     omega_dot = jnp.zeros(3, dtype=dtype)
     acc = -gravity_b  # linear acceleration of the current link's origin
     links = []
