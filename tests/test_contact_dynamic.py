@@ -111,16 +111,35 @@ def test_config_with_dynamic_contact_round_trips_and_is_validated(tmp_path):
         runtime.validate_config(no_joints, "x")
 
 
-@pytest.mark.skipif(cpp_data.compiler() is None, reason="no C++ compiler on PATH")
-def test_cpp_dynamic_contact_and_flags_equal_python(tmp_path):
-    cfg = runtime.load_config("hyq")  # the shipped config: estimator + dynamic contact
-    export_cpp.export(cfg, tmp_path / "cpp", cfg.robot.chain)
-    exe = tmp_path / "cpp" / "detect_csv"
-    proc = cpp_data.compile_driver(tmp_path / "cpp", exe)
-    log = cpp_data.sim_logs(samples=2000)["sim7_joints"]
-    path = cpp_data.write_csv(tmp_path / "log.csv", log)
-    py = logs.read_log(path, robot=cfg.robot, contact_f_min=cfg.contact_model)
+@pytest.fixture(scope="module")
+def cpp_exe(tmp_path_factory):
+    """The shipped HyQ config (estimator + dynamic contact) as the exported C++ CSV driver."""
+    root = tmp_path_factory.mktemp("cpp_dynamic")
+    cfg = runtime.load_config("hyq")
+    export_cpp.export(cfg, root, cfg.robot.chain)
+    proc = cpp_data.compile_driver(root, root / "detect_csv")
     assert proc.communicate()[0] == "" and proc.returncode == 0
+    return cfg, root / "detect_csv"
+
+
+@pytest.mark.skipif(cpp_data.compiler() is None, reason="no C++ compiler on PATH")
+@pytest.mark.parametrize("planned", [False, True])
+def test_cpp_dynamic_contact_and_flags_equal_python(tmp_path, cpp_exe, frozen, planned):
+    """C++ = Python, robot-only and with the planned stance (stance_planned_LEG columns)."""
+    cfg, exe = cpp_exe
+    log = cpp_data.sim_logs(samples=2000)["sim7_joints"]
+    keys = cpp_data.CSV_KEYS
+    if planned:
+        i = list(frozen["rollout_index"]).index(7)
+        log = {**log, "stance_planned": frozen["stance_planned"][i, :2000].astype(float)}
+        keys = (*keys, "stance_planned")
+    path = cpp_data.write_csv(tmp_path / "log.csv", log, keys)
+    py = logs.read_log(path, robot=cfg.robot, contact_f_min=cfg.contact_model)
+    assert ("stance_planned" in py) == planned
+    if planned:  # the plan moves the estimate here (14 of 8000 leg-samples), so C++ must read it
+        alone = logs.normalize_log(cpp_data.sim_logs(samples=2000)["sim7_joints"], "x",
+                                   cfg.robot, cfg.contact_model)  # fmt: skip
+        assert (alone["contact"] != py["contact"]).any()
     res = subprocess.run([str(exe), str(path), str(tmp_path / "out.csv"), "--signals"],
                          capture_output=True, text=True)  # fmt: skip
     assert res.returncode == 0, res.stderr
