@@ -575,6 +575,8 @@ class StreamingContact:
 
     def __init__(self, robot: Robot, params: ContactParams):
         self.robot, self.params = robot, params
+        with jax.enable_x64(True):  # once, not per sample
+            self._p = ContactParams(*(jnp.asarray(v, jnp.float64) for v in params))
         self._state = None
         self._init = jax.jit(lambda p, s: contact_init(robot, p, s))
         self._step = jax.jit(lambda p, st, s: contact_step(robot, p, st, s))
@@ -595,7 +597,7 @@ class StreamingContact:
             x["gravity_b"] = jnp.asarray(GRAVITY_DIRECTION_LEVEL if g is None else g, jnp.float64)
             if sample.get("stance_planned") is not None:
                 x["stance_planned"] = jnp.asarray(sample["stance_planned"], jnp.float64)
-            p = ContactParams(*(jnp.asarray(v, jnp.float64) for v in self.params))
+            p = self._p
             if self._state is None:
                 self._state = self._init(p, x)
             self._state, (c, normal, height) = self._step(p, self._state, x)

@@ -348,6 +348,17 @@ class CsvLog {
 
   bool has(const std::string& key) const { return array(key).present; }
 
+  // A per-leg 0/1 array of this row (contact, stance_planned), checked as jaxslip does.
+  void copy_legs(const char* key, bool out[jaxslip::kNumLegs], const std::string& row) {
+    double c[jaxslip::kNumLegs];
+    copy(key, c);
+    for (int i = 0; i < jaxslip::kNumLegs; ++i) {
+      if (c[i] != 0.0 && c[i] != 1.0)
+        fail(array(key).names[i], "must be boolean (0 or 1), row " + row);
+      out[i] = c[i] == 1.0;
+    }
+  }
+
   // Which columns exist, which inputs the detector reads (jaxslip.logs.normalize_log).
   void resolve() {
     const std::pair<const char*, Layout> specs[] = {
@@ -458,25 +469,9 @@ class CsvLog {
     if (has("qd_des")) copy("qd_des", s.qd_des);
     if (has("tau")) copy("tau", s.tau);
     s.contact_given = contact_given_;
-    if (contact_given_) {
-      double c[jaxslip::kNumLegs];
-      copy("contact", c);
-      for (int i = 0; i < jaxslip::kNumLegs; ++i) {
-        if (c[i] != 0.0 && c[i] != 1.0)
-          fail(array("contact").names[i], "must be boolean (0 or 1), row " + row);
-        s.contact[i] = c[i] == 1.0;
-      }
-    }
+    if (contact_given_) copy_legs("contact", s.contact, row);
     s.planned_given = has("stance_planned");  // told to the dynamic contact estimate
-    if (s.planned_given) {
-      double c[jaxslip::kNumLegs];
-      copy("stance_planned", c);
-      for (int i = 0; i < jaxslip::kNumLegs; ++i) {
-        if (c[i] != 0.0 && c[i] != 1.0)
-          fail(array("stance_planned").names[i], "must be boolean (0 or 1), row " + row);
-        s.stance_planned[i] = c[i] == 1.0;
-      }
-    }
+    if (s.planned_given) copy_legs("stance_planned", s.stance_planned, row);
     if (has("gravity_b")) {  // a unit direction, as jaxslip.logs.normalize_log makes it
       double g[3];
       copy("gravity_b", g);
