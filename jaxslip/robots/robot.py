@@ -429,17 +429,34 @@ class Robot:
 
     def to_config(self) -> dict:
         """The runtime's part of the robot, JSON-ready (``from_config`` reads it back)."""
-        return {
-            "name": self.name,
-            "digest": self.digest,
-            "joint_names": list(self.joint_names),
-            "gravity_mps2": self.gravity_mps2,
-            "foot_radius_m": self.foot_radius_m,
-            "contact_f_min_n": self.contact_f_min_n,
-            "chain": {k: np.asarray(v).tolist() for k, v in self.chain._asdict().items()},
-            "joints": {k: np.asarray(getattr(self, f"joint_{k}")).tolist() for k in JOINT_TERMS},
-            "mass_kg": self.mass_kg,
-        }
+        return (
+            {
+                "name": self.name,
+                "digest": self.digest,
+                "joint_names": list(self.joint_names),
+                "gravity_mps2": self.gravity_mps2,
+                "foot_radius_m": self.foot_radius_m,
+                "contact_f_min_n": self.contact_f_min_n,
+                "chain": {k: np.asarray(v).tolist() for k, v in self.chain._asdict().items()},
+                "mass_kg": self.mass_kg,
+            }
+            | self._joints_config()
+            | self._limits_config()
+        )
+
+    def _joints_config(self) -> dict:
+        """``{"joints": ...}`` where the robot knows its joints' terms (an old config's: {})."""
+        joints = {k: np.asarray(getattr(self, f"joint_{k}"), np.float64) for k in JOINT_TERMS}
+        if not all(np.all(np.isfinite(v)) for v in joints.values()):
+            return {}
+        return {"joints": {k: v.tolist() for k, v in joints.items()}}
+
+    def _limits_config(self) -> dict:
+        """``{"limits": ...}`` where the robot knows its limits (a robot of an old config: {})."""
+        limits = {k: np.asarray(getattr(self, a), np.float64) for k, a in LIMIT_TERMS.items()}
+        if not all(np.all(np.isfinite(v)) for v in limits.values()):
+            return {}
+        return {"limits": {k: v.tolist() for k, v in limits.items()}}
 
 
 @functools.cache
@@ -448,10 +465,12 @@ def _config_robot(text: str) -> Robot:
     chain = Chain(**{k: _readonly(np.asarray(v, np.float64)) for k, v in obj["chain"].items()})
     nan12 = _readonly(np.full(12, np.nan))
     joints = {k: _readonly(np.asarray(v, np.float64)) for k, v in obj.get("joints", {}).items()}
+    limits = {k: _readonly(np.asarray(v, np.float64)) for k, v in obj.get("limits", {}).items()}
     return Robot(
         name=obj["name"], digest=obj["digest"], joint_names=tuple(obj["joint_names"]),
         foot_sites=(), foot_geoms=(), trunk_body="", ground_geom="", q_nominal=nan12,
-        joint_lower=nan12, joint_upper=nan12, torque_limit_nm=nan12,
+        joint_lower=limits.get("joint_lower", nan12), joint_upper=limits.get("joint_upper", nan12),
+        torque_limit_nm=limits.get("torque_nm", nan12),
         joint_damping=joints.get("damping", nan12),
         joint_frictionloss=joints.get("frictionloss", nan12),
         joint_armature=joints.get("armature", nan12), timestep_s=math.nan,
@@ -479,6 +498,12 @@ _CONFIG_FIELDS = ("name", "digest", "joint_names", "gravity_mps2", "foot_radius_
 #: and ``mass_kg``, the whole robot's (its defaults scale with the weight per foot).
 #: Optional: configs written before 2026-12-23 have none (NaN joint terms; the chain's mass).
 JOINT_TERMS = ("armature", "damping", "frictionloss")
+#: The joints' limits a config's robot carries for the log readers' plausibility checks
+#: (``jaxslip.logs``): ``limits.{joint_lower, joint_upper}`` [rad] and ``limits.torque_nm``
+#: [Nm], (12,) each. Optional: configs written before 2026-12-24 have none (NaN: the
+#: readers then use robot-independent bounds).
+LIMIT_TERMS = {"joint_lower": "joint_lower", "joint_upper": "joint_upper",
+               "torque_nm": "torque_limit_nm"}  # fmt: skip
 
 
 def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
@@ -493,13 +518,15 @@ def from_config(obj: Any, source: str, field: str = "robot") -> Robot:
         if key not in obj:
             raise InputError(source, f"{field}.{key}", "missing")
     for key in obj:
-        if key not in (*_CONFIG_FIELDS, "joints", "mass_kg"):
+        if key not in (*_CONFIG_FIELDS, "joints", "mass_kg", "limits"):
             raise InputError(source, f"{field}.{key}", "unknown field")
     if "mass_kg" in obj and not (_is_number(obj["mass_kg"]) and obj["mass_kg"] > 0):
         raise InputError(source, f"{field}.mass_kg", "must be a number > 0")
     joint_shapes = dict.fromkeys(JOINT_TERMS, (schema.NUM_JOINTS,))
     _check_arrays(obj.get("joints", {}), source, f"{field}.joints", joint_shapes,
                   required=False, nonnegative=True)  # fmt: skip
+    _check_arrays(obj.get("limits", {}), source, f"{field}.limits",
+                  dict.fromkeys(LIMIT_TERMS, (schema.NUM_JOINTS,)), required=False)  # fmt: skip
     for key in ("name", "digest"):
         if not isinstance(obj[key], str) or not obj[key]:
             raise InputError(source, f"{field}.{key}", "must be a non-empty string")
@@ -579,8 +606,17 @@ def spec_path(name_or_path: str | os.PathLike) -> pathlib.Path:
 def read_spec(path: str | os.PathLike) -> dict:
     """Reads and checks a robot spec file (TOML, or JSON by its suffix).
 
+    Every field is checked for its type, sign or range and finiteness here,
+    before any MuJoCo work (``_check_spec``): names are non-empty strings, the
+    MJCF a file beside the spec, the nominal pose 3 finite angles per leg, each
+    ``[defaults]`` override a finite number (or a [low, high] pair) of its
+    ``_DEFAULT_RULES`` range, each ``[physics]`` option of its range
+    (``_check_physics``; timestep 0 < dt <= ``MAX_TIMESTEP_S``); unknown keys are
+    refused.
+
     Raises:
-      InputError: unreadable file or a missing / malformed field, naming it.
+      InputError: unreadable file or a missing / malformed field, naming it,
+        its value and what is expected.
     """
     path = pathlib.Path(path)
     source = os.fspath(path)
@@ -592,52 +628,235 @@ def read_spec(path: str | os.PathLike) -> dict:
     except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as err:
         raise InputError(source, None, f"not a valid spec file: {err}") from None
     if not isinstance(spec, dict):
-        raise InputError(source, None, "must be a table / JSON object")
+        raise InputError(source, None, f"expected a table / JSON object, got {_show(spec)}")
+    _check_spec(spec, source, path.parent)
+    return spec
+
+
+#: A rule: (test of a finite number, what it must be, in words).
+_POSITIVE = (lambda x: x > 0, "> 0")
+_NONNEGATIVE = (lambda x: x >= 0, ">= 0")
+_ANY = (lambda x: True, "")
+_SHARE = (lambda x: 0 <= x <= 1, "in [0, 1]")
+_ANGLE = (lambda x: 0 < x <= math.pi, "in (0, pi] [rad]")
+#: The range of each ``[defaults]`` field (a pair's rule applies to both ends, low <= high).
+_DEFAULT_RULES = {
+    **dict.fromkeys(("kp_joint", "kd_joint", "kp_joint_stance", "kd_joint_stance", "kp_height",
+                     "kd_height", "kd_vel_xy", "kp_attitude", "kd_angvel"), _POSITIVE),
+    "mu_assumed": _POSITIVE,
+    "moment_scale_per_m": _POSITIVE,
+    "foothold_gain_s": _NONNEGATIVE,  # 0: no foothold feedback
+    "foothold_filter_s": _POSITIVE,  # a time constant (divides)
+    "foothold_max_m": _NONNEGATIVE,
+    "com_z_b_m": _ANY,  # a height in B: HyQ's is below the trunk origin
+    "joint_damping_ff": _SHARE,
+    "stance_depth_m": _NONNEGATIVE,
+    "touchdown_speed_mps": _POSITIVE,  # divides (gait.press_s)
+    "crawl_step_height_m": _POSITIVE,
+    "trot_step_height_m": _POSITIVE,
+    "crawl_period_s": _POSITIVE,
+    "trot_period_s": _POSITIVE,
+    "crawl_sway_m": _NONNEGATIVE,
+    "crawl_speed_mps": _NONNEGATIVE,
+    "trot_speed_mps": _NONNEGATIVE,
+    "lateral_speed_mps": _ANY,
+    "yaw_rate_rps": _ANY,
+    "crawl_step_height_range_m": _POSITIVE,
+    "trot_step_height_range_m": _POSITIVE,
+    "crawl_period_range_s": _POSITIVE,
+    "crawl_sway_range_m": _NONNEGATIVE,
+    "trot_period_range_s": _POSITIVE,
+    "patch_size_m": _POSITIVE,
+    "patch_lateral_m": _ANY,
+    "patch_start_m": _ANY,
+    "preset_crawl_one_speed_mps": _NONNEGATIVE,
+    "preset_crawl_multi_speed_mps": _NONNEGATIVE,
+    "preset_crawl_period_s": _POSITIVE,
+    "preset_trot_speed_mps": _NONNEGATIVE,
+    "track_band_m": _POSITIVE,
+    "trot_slab_x_m": _ANY,
+    "contact_f_min_n": _POSITIVE,
+    "label_contact_min_n": _POSITIVE,
+    "fall_height_m": _POSITIVE,
+    "fall_angle_rad": _ANGLE,
+}  # fmt: skip
+#: Largest plausible physics timestep [s] (jaxslip's robots run at 0.001 s).
+MAX_TIMESTEP_S = 0.01
+#: The values of ``[physics]``'s named options (case-insensitive; ``_physics_changes``).
+_PHYSICS_CHOICES = {
+    "cone": ("pyramidal", "elliptic"),
+    "integrator": ("euler", "rk4", "implicit", "implicitfast"),
+    "solver": ("newton", "cg", "pgs"),
+}
+#: The ``Defaults`` fields that are (low, high) ranges.
+_PAIRS = frozenset(f.name for f in dataclasses.fields(Defaults) if f.type is not float)
+_STRINGS = {"name": "a name (string)", "mjcf": "a file path (string)",
+            "trunk": "a body name (string)", "ground": "a geom name (string)"}  # fmt: skip
+_LEG_STRINGS = {"foot": "a site name (string)", "foot_geom": "a geom name (string)",
+                "foot_body": "a body name (string)"}  # fmt: skip
+
+
+def _show(value) -> str:
+    """A spec value as its file would spell it: ``-0.001``, ``"x.xml"``, ``true``, ``[1, 2]``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, float):
+        return repr(float(value))
+    if isinstance(value, int):
+        return str(int(value))
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(map(_show, value)) + "]"
+    if isinstance(value, dict):
+        return "a table"
+    if value is None:
+        return "null"
+    return repr(value)
+
+
+def _bad(source: str, field: str, expected: str, value) -> InputError:
+    return InputError(source, field, f"expected {expected}, got {_show(value)}")
+
+
+def _string(source: str, field: str, value, expected: str) -> None:
+    if not isinstance(value, str) or not value.strip():
+        raise _bad(source, field, f"{expected[:-1]}, non-empty)", value)
+
+
+def _table(source: str, field: str, value, expected: str = "a table") -> dict:
+    if not isinstance(value, dict):
+        raise _bad(source, field, expected, value)
+    return value
+
+
+def _check_spec(spec: dict, source: str, folder: pathlib.Path) -> None:
+    """Checks a spec's every field (``read_spec``), filling in its defaults as before.
+
+    Raises:
+      InputError: the first field that is missing, unknown or malformed.
+    """
     for key in spec:
         if key not in _SPEC_FIELDS:
             raise InputError(source, key, f"unknown field (known: {', '.join(_SPEC_FIELDS)})")
     for key in ("name", "mjcf", "trunk"):
-        if not isinstance(spec.get(key), str) or not spec[key]:
-            raise InputError(source, key, "missing (a non-empty string)")
+        if key not in spec:
+            raise InputError(source, key, f"missing: expected {_STRINGS[key]}")
     spec.setdefault("ground", "ground")
-    legs = spec.get("legs")
-    if not isinstance(legs, dict):
-        raise InputError(source, "legs", "missing (a table per leg LF, RF, LH, RH)")
+    for key, expected in _STRINGS.items():
+        _string(source, key, spec[key], expected)
+    mjcf = folder / spec["mjcf"]
+    if not mjcf.is_file():
+        raise InputError(source, "mjcf", f"no file {_show(os.fspath(mjcf))} (expected an MJCF "
+                         "file, its path relative to the spec's folder)")  # fmt: skip
+    if "legs" not in spec:
+        raise InputError(source, "legs", "missing: expected a table per leg LF, RF, LH, RH")
+    legs = _table(source, "legs", spec["legs"], "a table per leg LF, RF, LH, RH")
     for leg in legs:
         if leg not in schema.LEGS:
-            raise InputError(source, f"legs.{leg}", f"unknown leg (jaxslip's legs: {schema.LEGS})")
+            raise InputError(source, f"legs.{leg}", f"unknown leg (jaxslip's legs: "
+                             f"{', '.join(schema.LEGS)})")  # fmt: skip
+    named = {}  # (kind, name) -> the field that named it first
     for leg in schema.LEGS:
-        entry = legs.get(leg)
         where = f"legs.{leg}"
-        if not isinstance(entry, dict):
-            raise InputError(source, where, "missing")
+        if leg not in legs:
+            raise InputError(source, where, "missing: expected a table (joints, foot, nominal)")
+        entry = _table(source, where, legs[leg], "a table (joints, foot, nominal)")
         for key in entry:
             if key not in _LEG_FIELDS:
-                raise InputError(source, f"{where}.{key}", "unknown field")
-        joints = entry.get("joints")
-        if not (isinstance(joints, list) and len(joints) == 3
-                and all(isinstance(j, str) and j for j in joints)):  # fmt: skip
-            raise InputError(source, f"{where}.joints", "must list 3 joint names "
-                             "(hip abduction, hip flexion, knee)")  # fmt: skip
-        for key in ("foot", "foot_geom", "foot_body"):
-            if key in entry and (not isinstance(entry[key], str) or not entry[key]):
-                raise InputError(source, f"{where}.{key}", "must be a non-empty name")
-        if "foot" in entry and "foot_body" in entry:
-            raise InputError(source, f"{where}.foot_body", "give either foot (a site) or "
-                             "foot_body (a site derived on that body), not both")  # fmt: skip
-        if "foot" in entry:
-            entry.setdefault("foot_geom", entry["foot"])
-        # no foot, foot_geom nor foot_body: prepare_mjcf says what to add (it sees the MJCF)
-        nominal = entry.get("nominal")
-        if not (isinstance(nominal, list) and len(nominal) == 3 and all(map(_is_number, nominal))):
-            raise InputError(source, f"{where}.nominal", "must be 3 joint angles [rad]")
+                raise InputError(source, f"{where}.{key}", f"unknown field (known: "
+                                 f"{', '.join(_LEG_FIELDS)})")  # fmt: skip
+        _check_leg(entry, source, where, named)
     for table in ("defaults", "physics"):
-        if not isinstance(spec.setdefault(table, {}), dict):
-            raise InputError(source, table, "must be a table")
-    for key in spec["physics"]:
+        _table(source, table, spec.setdefault(table, {}))
+    fields = [f.name for f in dataclasses.fields(Defaults)]
+    for key, value in spec["defaults"].items():
+        if key not in fields:
+            raise InputError(source, f"defaults.{key}", "unknown default (known: the "
+                             "fields of jaxslip.robots.Defaults, listed by `jaxslip robot "
+                             "check`)")  # fmt: skip
+        _check_default(source, key, value)
+    for key, value in spec["physics"].items():
         if key not in PHYSICS:
-            raise InputError(source, f"physics.{key}", f"unknown option (known: {list(PHYSICS)})")
-    return spec
+            raise InputError(source, f"physics.{key}", f"unknown option (known: "
+                             f"{', '.join(PHYSICS)})")  # fmt: skip
+        _check_physics(source, key, value)
+
+
+def _check_leg(entry: dict, source: str, where: str, named: dict) -> None:
+    """Checks a ``[legs.<leg>]`` table; ``named`` collects the names the legs gave so far."""
+    expected = "3 joint names (hip abduction, hip flexion, knee)"
+    if "joints" not in entry:
+        raise InputError(source, f"{where}.joints", f"missing: expected {expected}")
+    joints = entry["joints"]
+    if not (isinstance(joints, list) and len(joints) == 3):
+        raise _bad(source, f"{where}.joints", f"a list of {expected}", joints)
+    for k, j in enumerate(joints):
+        _string(source, f"{where}.joints[{k}]", j, "a joint name (string)")
+    for key, expected in _LEG_STRINGS.items():
+        if key in entry:
+            _string(source, f"{where}.{key}", entry[key], expected)
+    if "foot" in entry and "foot_body" in entry:
+        raise InputError(source, f"{where}.foot_body", "give either foot (a site) or "
+                         "foot_body (a site derived on that body), not both")  # fmt: skip
+    if "foot" in entry:
+        entry.setdefault("foot_geom", entry["foot"])
+    # no foot, foot_geom nor foot_body: prepare_mjcf says what to add (it sees the MJCF)
+    names = [(f"{where}.joints[{k}]", "joint", j) for k, j in enumerate(joints)]
+    names += [(f"{where}.{key}", key, entry[key]) for key in _LEG_STRINGS if key in entry]
+    for field, kind, name in names:
+        first = named.setdefault((kind, name), field)
+        if first != field:
+            raise InputError(source, field, f"{_show(name)} is named by {first} already: "
+                             "expected a name of its own")  # fmt: skip
+    expected = "3 joint angles [rad], finite numbers with |angle| <= 2 pi"
+    if "nominal" not in entry:
+        raise InputError(source, f"{where}.nominal", f"missing: expected {expected}")
+    nominal = entry["nominal"]
+    if not (isinstance(nominal, list) and len(nominal) == 3):
+        raise _bad(source, f"{where}.nominal", f"a list of {expected}", nominal)
+    for k, q in enumerate(nominal):
+        if not (_is_number(q) and abs(q) <= 2 * math.pi):
+            raise _bad(source, f"{where}.nominal[{k}]", "a joint angle [rad], a finite number "
+                       "with |angle| <= 2 pi", q)  # fmt: skip
+
+
+def _check_default(source: str, key: str, value) -> None:
+    """Checks one ``[defaults]`` override against its ``_DEFAULT_RULES`` rule."""
+    ok, what = _DEFAULT_RULES[key]
+    field = f"defaults.{key}"
+    if key in _PAIRS:
+        expected = " ".join(f"[low, high], finite numbers {what} with low <= high".split())
+        if not (isinstance(value, list) and len(value) == 2):
+            raise _bad(source, field, expected, value)
+        for k, x in enumerate(value):
+            if not (_is_number(x) and ok(x)):
+                raise _bad(source, f"{field}[{k}]", f"a finite number {what}".rstrip(), x)
+        if value[0] > value[1]:
+            raise _bad(source, field, expected, value)
+    elif not (_is_number(value) and ok(value)):
+        raise _bad(source, field, f"a finite number {what}".rstrip(), value)
+
+
+def _check_physics(source: str, key: str, value) -> None:
+    """Checks one ``[physics]`` option (``PHYSICS``'s keys)."""
+    field = f"physics.{key}"
+    if key == "timestep":
+        if not (_is_number(value) and 0 < value <= MAX_TIMESTEP_S):
+            raise _bad(source, field, f"a timestep [s], a finite number with 0 < timestep <= "
+                       f"{MAX_TIMESTEP_S:g}", value)  # fmt: skip
+    elif key in _PHYSICS_CHOICES:
+        choices = _PHYSICS_CHOICES[key]
+        if not (isinstance(value, str) and value.lower() in choices):
+            raise _bad(source, field, f"one of {', '.join(map(json.dumps, choices))}", value)
+    elif key in ("iterations", "ls_iterations"):
+        if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+            raise _bad(source, field, "a whole number >= 1", value)
+    elif key == "impratio":
+        if not (_is_number(value) and value > 0):
+            raise _bad(source, field, "a finite number > 0", value)
+    else:
+        raise AssertionError(key)  # every PHYSICS option has its rule here
 
 
 def load(name_or_path: str | os.PathLike) -> Robot:
