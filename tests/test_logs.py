@@ -141,7 +141,7 @@ def test_joint_angles_alone_give_foot_positions(tmp_path, rng):
 def test_unreadable_npz(tmp_path, content):
     path = tmp_path / "x.npz"
     path.write_bytes(content)
-    with pytest.raises(InputError, match="cannot read"):
+    with pytest.raises(InputError, match="cannot read|not an NPZ file"):
         logs.read_log(path)
 
 
@@ -200,7 +200,7 @@ def test_csv_bad_inputs(tmp_path, foot_log):
         lines[5] = ",".join(cells)
         return lines
 
-    with pytest.raises(InputError, match="NaN"):
+    with pytest.raises(InputError, match="foot_pos_b_LF_x: an empty cell in row 6"):
         logs.read_log(write_csv(tmp_path / "c.csv", foot_log, edit=blank))
     with pytest.raises(InputError, match="cells"):
         logs.read_log(write_csv(tmp_path / "d.csv", foot_log, edit=lambda ls: ls + ["1,2"]))
@@ -345,6 +345,8 @@ def test_rosbag_joint_names_through_the_robot_map(tmp_path, rng):
     """A Unitree bag (FR_hip_joint, ...) reads with Go1's map and is refused with HyQ's."""
     go1 = robots.load("go1")
     raw = joint_log(rng)
+    raw["q"] = raw["q"] - HYQ.q_nominal + go1.q_nominal  # a Go1 pose (read with Go1's ranges)
+    raw["tau"] = raw["tau"] / 4.0  # and its torques
     names = list(go1.joint_names)
     path = write_bag(tmp_path / "go1", raw, names=names, desired=False)
     got = logs.read_log(path, robot=go1)

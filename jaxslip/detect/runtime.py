@@ -22,6 +22,7 @@
 """
 
 import json
+import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -43,6 +44,7 @@ CALIBRATIONS = ("config", "log")
 _FIELDS = ("schema_version", "detector", "params", "contact_f_min", "contact", "provenance",
            "robot")  # fmt: skip
 _FIELDS_V1 = ("schema_version", *(p.name for p in thesis.FIELDS), "contact_f_min", "provenance")
+_FLOAT_MAX = float(np.finfo(np.float64).max)
 
 
 @dataclass(frozen=True)
@@ -163,6 +165,35 @@ def _check_fields(obj: dict, allowed, source: str) -> None:
             raise InputError(source, key, "unknown field")
 
 
+def _check_numbers(obj: Any, source: str) -> None:
+    """Refuses a NaN, an infinity or an integer beyond float64 anywhere in a config.
+
+    Python's ``json`` reads ``NaN``, ``Infinity`` and ``1e999`` (as inf), which standard
+    JSON has not (``save_config`` could not write them back), and integers of any size,
+    which ``float`` cannot convert beyond ~1.8e308 (OverflowError).
+
+    Raises:
+      InputError: naming ``source`` and the field (``params.threshold_mps[0]``).
+    """
+    todo = [(None, obj)]  # iterative: a deeply nested config must not overflow the stack
+    while todo:
+        where, value = todo.pop()
+        if isinstance(value, dict):  # reversed: the first bad value in the file is named
+            todo.extend(reversed([(f"{where}.{k}" if where else str(k), v)
+                                  for k, v in value.items()]))  # fmt: skip
+        elif isinstance(value, list | tuple):
+            todo.extend(reversed([(f"{where}[{i}]", v) for i, v in enumerate(value)]))
+        elif isinstance(value, float | np.floating) and not math.isfinite(value):
+            raise InputError(source, where, f"must be finite, got {float(value):g}")
+        elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > _FLOAT_MAX:
+            raise InputError(
+                source,
+                where,
+                "must be a number within float64's range (about "
+                f"1.8e308), got one of {len(format(value, 'x')) * 1.204:.0f} digits",
+            )
+
+
 def _common(obj: dict, source: str) -> tuple[float, dict]:
     p = core.Param("contact_f_min", "", 50.0, low=0.0)
     if "contact_f_min" not in obj:
@@ -190,6 +221,7 @@ def validate_config(obj: Any, source: str = "config") -> Config:
     """
     if not isinstance(obj, dict):
         raise InputError(source, None, "config must be a JSON object")
+    _check_numbers(obj, source)
     if "schema_version" not in obj:
         raise InputError(source, "schema_version", "missing")
     version = obj["schema_version"]
@@ -233,8 +265,10 @@ def load_config(path: str | os.PathLike) -> Config:
             obj = json.load(f)
     except OSError as err:
         raise InputError(str(path), None, f"cannot read config: {err.strerror or err}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+    except ValueError as err:  # JSONDecodeError, UnicodeDecodeError, an int of > 4300 digits
         raise InputError(str(path), None, f"not valid JSON: {err}") from None
+    except RecursionError:
+        raise InputError(str(path), None, "not valid JSON: nested too deeply") from None
     return validate_config(obj, str(path))
 
 
@@ -278,25 +312,55 @@ def _calibrate(det: core.Detector, signals, params):
     return det.calibrate(signals, params)
 
 
-def check_robot(config: Config, log: Mapping[str, Any], source: str, allow: bool = False) -> None:
-    """Refuses a log recorded on another robot than the config's (SPEC §13).
+def check_robot(
+    config: Config,
+    log: Mapping[str, Any],
+    source: str,
+    allow: bool = False,
+    robot=None,
+    notes: list | None = None,
+) -> None:
+    """Refuses a log recorded on another robot than the one it is read with (SPEC §13).
 
-    A log names its robot in ``robot`` (NPZ logs written by jaxslip do); ROS bags
-    are matched by their joint names when read (``jaxslip.logs.joint_order``).
+    The robot is the config's, else ``robot`` (the CLI's ``--robot`` for a config
+    that records none), else ``robots.DEFAULT``'s (HyQ, as configs before robots
+    were recorded). A log names its robot in ``robot`` (NPZ logs written by
+    jaxslip do); ROS bags are matched by their joint names when read
+    (``jaxslip.logs.joint_order``). A log that names none gets a note naming the
+    robot assumed.
 
     Raises:
-      InputError: the names differ and ``allow`` is False.
+      InputError: the names differ and ``allow`` is False; or the config records
+        no robot, none was given, and the log names a robot other than the default.
     """
-    if allow or config.robot is None or "robot" not in log:
+    notes = [] if notes is None else notes
+    used = config.robot if config.robot is not None else robot
+    used_name = used.name if used is not None else _default_robot_name()
+    if "robot" not in log:
+        whose = (
+            "the config's"
+            if config.robot is not None
+            else ("given by --robot" if robot is not None else "the default; --robot names another")
+        )
+        notes.append(f"the log names no robot; read as {used_name}'s ({whose})")
         return
     name = str(np.asarray(log["robot"]))
-    if name != config.robot.name:
-        raise InputError(
-            source,
-            "robot",
-            f"the log is of robot {name!r}, the config is tuned "
-            f"for {config.robot.name!r} (--allow-robot-mismatch runs it anyway)",
-        )
+    if allow or name == used_name:
+        return
+    if used is None:
+        raise InputError(source, "robot", f"the log is of robot {name!r} and the config records "
+                         f"no robot: give the log's robot (--robot {name}, a shipped name or "
+                         "its spec file), or --allow-robot-mismatch to read it as "
+                         f"{used_name}'s")  # fmt: skip
+    tuned = "the config is tuned for" if config.robot is not None else "--robot names"
+    raise InputError(source, "robot", f"the log is of robot {name!r}, {tuned} {used_name!r} "
+                     "(--allow-robot-mismatch runs it anyway)")  # fmt: skip
+
+
+def _default_robot_name() -> str:
+    from jaxslip import robots
+
+    return robots.DEFAULT
 
 
 def check_dataset_robot(config: Config, robot, source: str, allow: bool = False) -> None:
