@@ -8,12 +8,25 @@ of type ``InputError`` become one line on stderr and exit status 2.
 import argparse
 import os
 import sys
+import threading
 import time
 
 from jaxslip import __version__, compile_cache
 from jaxslip.errors import InputError
 
 EXIT_USER_ERROR = 2
+#: Packages a command may need that a lean install (e.g. a robot's runtime venv,
+#: ``pip install --no-deps``) can lack, and how to get them: exit 2, not a traceback.
+OPTIONAL_PACKAGES = {
+    "mujoco": "pip install 'mujoco>=3.3,<4' 'mujoco-mjx>=3.3,<4' (simulation, robot specs, "
+    "and configs that record no robot's chain)",
+    "warp": "pip install jaxslip[warp] (--physics warp)",
+    "rosbags": "pip install jaxslip[ros] (ROS bag logs)",
+    "jax": "pip install jaxslip",
+    "optax": "pip install jaxslip",
+    "matplotlib": "pip install jaxslip",
+    "tqdm": "pip install jaxslip",
+}
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -183,7 +196,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("--patience", type=_positive_int, default=6, help="checks without gain")
     p.add_argument("--seed", type=int, default=0, help="tuner seed (minibatches)")
     p.add_argument("--split-seed", type=int, default=0, help="train/validation split seed")
-    p.add_argument("--val-fraction", type=float, default=0.25, help="validation share")
+    p.add_argument("--val-fraction", type=_fraction, default=0.25, help="validation share")
     p.add_argument(
         "--contact",
         choices=("estimated", "true", "planned", "fused"),
@@ -439,9 +452,38 @@ def _add_processes(p: argparse.ArgumentParser, wait: bool = False) -> None:
             type=_positive_float,
             default=1800.0,
             metavar="S",
-            help="how long a process waits for another's next chunk before giving up (default "
+            help="how long a process waits for the others to join the job, and for another's "
+            "next chunk, before giving up (exit 2 naming the missing processes; default "
             "%(default)g)",
         )
+
+
+def _check_outputs(outputs, inputs=(), configs=(), robot=None) -> None:
+    """The output rule (``files.check_outputs``), before any work starts.
+
+    Args:
+      outputs: ``(option, path)`` of each output file or folder.
+      inputs: input files and folders (logs, datasets).
+      configs: config arguments (a file, or a shipped config's name).
+      robot: a ``--robot`` argument (a spec file, or a shipped robot's name), or None.
+    """
+    from jaxslip import configs as shipped_configs
+    from jaxslip import files
+    from jaxslip.robots import robot as robot_spec
+
+    named = []
+    for name in configs:
+        if name is not None:
+            try:
+                named.append(shipped_configs.resolve(name))
+            except InputError:  # reported when it is read
+                pass
+    if robot is not None:
+        try:
+            named.append(robot_spec.spec_path(robot))
+        except InputError:
+            pass
+    files.check_outputs(outputs, [*inputs, *named])
 
 
 def _join(args: argparse.Namespace) -> tuple[int, int]:
@@ -452,7 +494,30 @@ def _join(args: argparse.Namespace) -> tuple[int, int]:
     """
     from jaxslip import sharding
 
-    return sharding.initialize(args.coordinator, args.num_processes, args.process_id)
+    wait_s = getattr(args, "wait_s", None) or sharding.JOIN_TIMEOUT_S
+    if not (args.coordinator and args.num_processes and args.num_processes > 1):
+        return sharding.initialize(args.coordinator, args.num_processes, args.process_id)
+    sharding.check_processes(args.coordinator, args.num_processes, args.process_id)
+    print(
+        f"process {args.process_id} of {args.num_processes}: joining the job at "
+        f"{args.coordinator} (waiting up to {wait_s:g} s for every process)",
+        flush=True,
+    )
+    message = sharding.join_timeout_message(args.coordinator, args.num_processes,
+                                            args.process_id, wait_s)  # fmt: skip
+
+    def give_up():  # before JAX's own timeout, which aborts the process with a stack trace
+        print(f"jaxslip {args.command}: error: {message}", file=sys.stderr, flush=True)
+        os._exit(EXIT_USER_ERROR)
+
+    watchdog = threading.Timer(wait_s, give_up)
+    watchdog.daemon = True
+    watchdog.start()
+    try:
+        return sharding.initialize(args.coordinator, args.num_processes, args.process_id,
+                                   wait_s + 60.0)  # fmt: skip
+    finally:
+        watchdog.cancel()
 
 
 def _say(process: tuple[int, int], text: str) -> None:
@@ -489,6 +554,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _fraction(text: str) -> float:
+    value = _nonneg_float(text)
+    if not 0 < value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
+    return value
+
+
 def _positive_float(text: str) -> float:
     value = _nonneg_float(text)
     if value <= 0:
@@ -514,6 +586,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError("--out", None, f"{args.out} exists and is not a directory")
+    _check_outputs([("--out", args.out)], robot=args.robot)
     settings = {
         "train_rollouts": args.train_rollouts,
         "test_rollouts": args.test_rollouts,
@@ -562,16 +635,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from jaxslip import generate, robots
-    from jaxslip.model import scenarios
+    from jaxslip.model import randomize, scenarios
 
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.scenario]
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise InputError("--out", None, f"{args.out} exists and is not a directory")
+    _check_outputs([("--out", args.out)], robot=args.robot)
     process = _join(args)
     _check_physics(args)
     _check_devices(args)
     randomization = _randomization(args)
     robot = robots.load(args.robot)
+    randomize.check_rate(randomization, robot.timestep_s)
     batch = min(args.batch, args.rollouts)
     _say_chunks(process, args.rollouts, batch, "--out", args.out)
     desc = f"simulate {robot.name} {args.scenario}"
@@ -610,6 +685,7 @@ def _cmd_merge(args: argparse.Namespace) -> int:
     """``jaxslip merge DIR... --out DIR``: one dataset of several, by links."""
     from jaxslip import data
 
+    _check_outputs([("--out", args.out)], args.inputs)
     manifest = data.merge(args.inputs, args.out)
     c = manifest["counts"]
     links = sorted({ch["link"] for ch in manifest["chunks"]})
@@ -641,10 +717,10 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     from jaxslip.detect import plot, runtime
 
     files.writable_file(args.out, "--out")
-    files.not_an_input(args.out, "--out", (args.log, args.config))
     if args.plot:
         files.writable_file(args.plot, "--plot")
-        files.not_an_input(args.plot, "--plot", (args.log, args.config, args.out))
+    _check_outputs([("--out", args.out), ("--plot", args.plot)], [args.log], [args.config],
+                   args.robot)  # fmt: skip
     config = runtime.load_config(args.config)
     robot = config.robot
     if robot is None and args.robot is not None:
@@ -658,7 +734,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     notes = []
     log = logs.read_log(args.log, topics=topics, robot=robot,
                         contact_f_min=config.contact_model, notes=notes)  # fmt: skip
-    runtime.check_robot(config, log, args.log, args.allow_robot_mismatch)
+    runtime.check_robot(config, log, args.log, args.allow_robot_mismatch, robot, notes)
     for note in notes:
         print(f"{args.log}: note: {note}")
     calibration = "log" if args.eps_v_mode == "percentile" else "config"
@@ -720,6 +796,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
 
         operating.grid_fields(det)  # a detector without operating-point fields: exit 2
     out = files.writable_file(args.out, "--out")
+    _check_outputs([("--out", out), ("--report", args.report), ("--save-data", args.save_data)],
+                   [args.data], robot=args.robot if args.simulate else None)  # fmt: skip
     t0 = time.perf_counter()
     source = args.data if args.simulate is None else _simulate_in_process(args, process)
     sim_s = None if args.simulate is None else time.perf_counter() - t0
@@ -810,7 +888,7 @@ def _simulate_in_process(args: argparse.Namespace, process: tuple[int, int] = (0
     from tqdm import tqdm
 
     from jaxslip import files, generate, robots
-    from jaxslip.model import scenarios
+    from jaxslip.model import randomize, scenarios
 
     files.writable_file(args.out, "--out")
     _check_physics(args, devices=False)
@@ -821,6 +899,7 @@ def _simulate_in_process(args: argparse.Namespace, process: tuple[int, int] = (0
         raise InputError("--save-data", None, f"{process[1]} processes simulate into one dataset "
                          "folder on storage they all see; name it (--save-data DIR)")  # fmt: skip
     robot = robots.load(args.robot)
+    randomize.check_rate(randomization, robot.timestep_s)
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
     batch = min(args.sim_batch, args.rollouts)
     _say_chunks(process, args.rollouts, batch, "--save-data", args.save_data)
@@ -847,6 +926,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from jaxslip.tune import pipeline
 
     files.writable_file(args.json, "--json")
+    _check_outputs([("--json", args.json)], [args.data], [args.config])
     out = pipeline.evaluate_dataset(
         args.config, args.data, args.eps_v_mode, args.contact, args.gait,
         args.allow_robot_mismatch,
@@ -881,6 +961,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                                          "eps_p": "eps-p", "lowpass_cutoff_hz": "cutoff"}[name],
                                  None, "is a thesis parameter; use --param NAME=...")  # fmt: skip
             grid[name] = values
+    _check_outputs([("--out", args.out)], [args.data], [args.config])
     process = _join(args)
     _check_devices(args)
     _say_rows(process, args.devices, "evaluates every grid block on rollouts split over",
@@ -910,7 +991,6 @@ def _cmd_robot_check(args: argparse.Namespace) -> int:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     """``jaxslip export --cpp CONFIG --out DIR``: the C++ header and driver, written atomically."""
-    from jaxslip import files
     from jaxslip.detect import export_cpp, runtime
 
     out = os.path.abspath(args.out)
@@ -918,8 +998,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         raise InputError("--out", None, f"{args.out} is not a folder")
     if not os.path.isdir(os.path.dirname(out)):
         raise InputError("--out", None, f"folder {os.path.dirname(out)} does not exist")
-    for name in (export_cpp.HEADER, export_cpp.DRIVER):
-        files.not_an_input(os.path.join(out, name), "--out", (args.cpp,))
+    _check_outputs([("--out", os.path.join(out, name)) for name in (export_cpp.HEADER,
+                   export_cpp.DRIVER)], configs=[args.cpp])  # fmt: skip
     config = runtime.load_config(args.cpp)
     robot = config.robot
     if robot is None:  # a config written before robots were recorded: HyQ's, as then
@@ -946,6 +1026,16 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except InputError as err:
         print(f"jaxslip {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except ModuleNotFoundError as err:
+        package = (err.name or "").split(".")[0]
+        if package not in OPTIONAL_PACKAGES:
+            raise
+        print(
+            f"jaxslip {args.command}: error: this needs the Python package {package!r}, "
+            f"which is not installed here: {OPTIONAL_PACKAGES[package]}",
+            file=sys.stderr,
+        )
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print(f"jaxslip {args.command}: interrupted", file=sys.stderr)

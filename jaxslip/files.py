@@ -77,22 +77,74 @@ def writable_file(path: str | os.PathLike, option: str) -> str:
     return path
 
 
-def not_an_input(path: str | os.PathLike, option: str, inputs) -> str:
-    """Refuses an output path that names one of the inputs (never overwrite an input).
+def _input_places(inputs) -> list[tuple[str, str]]:
+    """(as given, real path) of each existing input, and of what its folder links to.
+
+    A dataset folder made by ``jaxslip merge`` holds links to other datasets'
+    chunk files: the folders they resolve to are inputs too.
+    """
+    places = []
+    for src in inputs:
+        if src is None or not os.path.exists(src):
+            continue
+        real = os.path.realpath(os.fspath(src))
+        places.append((os.fspath(src), real))
+        if os.path.isdir(real):
+            with os.scandir(real) as entries:
+                linked = {os.path.dirname(os.path.realpath(e.path)) for e in entries}
+            places += [(os.fspath(src), d) for d in sorted(linked - {real})]
+    return places
+
+
+def _inside(path: str, folder: str) -> bool:
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
+
+
+def check_outputs(outputs, inputs) -> None:
+    """The output rule: no output is, or lies inside, an input (never overwrite an input).
+
+    Checked before any work starts, through symbolic links (real paths) and
+    hard links (an existing output file that is the same file as an input);
+    two outputs may not be one path either.
 
     Args:
-      path: the output file.
-      option: the command-line option that named it (for the message).
-      inputs: the input files or folders (paths; missing ones are ignored).
+      outputs: ``(option, path)`` of each output file or folder (path None: not
+        asked for).
+      inputs: the input files and folders (paths; None and missing ones are ignored).
 
     Raises:
-      InputError: ``path`` is (or resolves to) one of ``inputs``.
+      InputError: naming the option, the output and the input it would replace.
     """
-    out = os.path.realpath(os.fspath(path))
-    for src in inputs:
-        if src is not None and os.path.realpath(os.fspath(src)) == out:
-            raise InputError(option, None, f"{path} is an input of this command; "
-                             "choose another output file")  # fmt: skip
+    places = _input_places(inputs)
+    seen = {}
+    for option, path in outputs:
+        if path is None:
+            continue
+        real = os.path.realpath(os.fspath(path))
+        if real in seen and seen[real] != option:
+            raise InputError(option, None, f"{path} is also the output of {seen[real]}; "
+                             "give each output its own path")  # fmt: skip
+        seen[real] = option
+        for src, place in places:
+            if real == place:
+                why = f"is the input {src}"
+            elif _inside(real, place):
+                why = f"lies inside the input {src}"
+            elif os.path.isfile(path) and os.path.isfile(place) and os.path.samefile(path, place):
+                why = f"is a hard link to the input {src}"
+            else:
+                continue
+            raise InputError(option, None, f"{path} {why} of this command; an output may not "
+                             "replace or lie inside an input: choose another path")  # fmt: skip
+
+
+def not_an_input(path: str | os.PathLike, option: str, inputs) -> str:
+    """``check_outputs`` for one output file; returns it.
+
+    Raises:
+      InputError: ``path`` is, or lies inside, one of ``inputs`` (or is a hard link to one).
+    """
+    check_outputs([(option, path)], inputs)
     return os.fspath(path)
 
 
@@ -147,4 +199,4 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-__all__ = ["atomic_write_bytes", "not_an_input", "writable_file", "write_json"]
+__all__ = ["atomic_write_bytes", "check_outputs", "not_an_input", "writable_file", "write_json"]

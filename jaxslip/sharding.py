@@ -27,6 +27,7 @@ changes. Only the lead process (``is_lead``, process 0) writes a job's single
 outputs (manifest, config, report, sweep results).
 """
 
+import math
 import os
 import re
 from collections.abc import Mapping, Sequence
@@ -103,11 +104,15 @@ def check_processes(
     return int(num_processes) > 1
 
 
+#: How long a process waits for the others to join a job [s] (the CLI: ``--wait-s``).
+JOIN_TIMEOUT_S = 300.0
+
+
 def initialize(
     coordinator: str | None = None,
     num_processes: int | None = None,
     process_id: int | None = None,
-    timeout_s: int = 300,
+    timeout_s: float = JOIN_TIMEOUT_S,
 ) -> tuple[int, int]:
     """Joins this process to a job of several processes (``jax.distributed.initialize``).
 
@@ -141,12 +146,26 @@ def initialize(
     kwargs = (dict(coordinator_address=coordinator, num_processes=int(num_processes),
                    process_id=int(process_id)) if explicit else {})  # fmt: skip
     try:
-        jax.distributed.initialize(**kwargs, initialization_timeout=int(timeout_s))
+        jax.distributed.initialize(**kwargs, initialization_timeout=max(1, math.ceil(timeout_s)))
     except (RuntimeError, ValueError) as err:  # XlaRuntimeError is a RuntimeError
         where = coordinator or "the launcher's coordinator"
         raise InputError("--coordinator", None, f"could not join the job at {where}: "
                          f"{str(err).splitlines()[0][:300]}") from None  # fmt: skip
     return jax.process_index(), jax.process_count()
+
+
+def join_timeout_message(coordinator, num_processes, process_id, timeout_s: float) -> str:
+    """What to say when not every process of a job joined within ``timeout_s``.
+
+    (``jax.distributed.initialize`` aborts the process at its own timeout, which
+    Python cannot catch: the CLI says this, and exits, just before.)
+    """
+    others = [k for k in range(int(num_processes)) if k != int(process_id)]
+    names = ", ".join(str(k) for k in others)
+    return (f"--num-processes: {num_processes} processes expected at {coordinator}, but not "
+            f"every one joined within {timeout_s:g} s (--wait-s): start "
+            f"process{'es' if len(others) > 1 else ''} {names} (--process-id) with the same "
+            "--coordinator and --num-processes")  # fmt: skip
 
 
 def is_lead() -> bool:

@@ -141,7 +141,7 @@ def test_output_naming_an_input_is_refused(files, tmp_path, capsys, which):
         args += ["--plot", str(tmp_path / "." / "log.npz")]  # the same file by another path
     rc = cli.main(args)
     err = capsys.readouterr().err
-    assert rc == 2 and "is an input of this command" in err and err.count("\n") == 1
+    assert rc == 2 and "input" in err and "of this command" in err and err.count("\n") == 1
     assert {p: p.read_bytes() for p in (log, cfg)} == before  # inputs untouched
     assert not (tmp_path / "o.npz").exists()
 

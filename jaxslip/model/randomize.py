@@ -158,6 +158,7 @@ def parse(randomize: str | None = None, shifts: tuple[str, ...] = ()) -> Randomi
       InputError: an unknown group or factor, a malformed item, a low above its high.
     """
     ranges: dict[str, tuple[float, float]] = {}
+    explicit: set[str] = set()
     for item in (x.strip() for x in (randomize or "").split(",") if x.strip()):
         if "=" in item:
             name, _, spec = item.partition("=")
@@ -174,6 +175,9 @@ def parse(randomize: str | None = None, shifts: tuple[str, ...] = ()) -> Randomi
             _in_domain(name, high, "--randomize")
             if low > high:
                 raise InputError("--randomize", name, f"low {low:g} is above high {high:g}")
+            if name in explicit:
+                raise InputError("--randomize", name, "given twice; give each range once")
+            explicit.add(name)
             ranges[name] = (low, high)
         elif item == "timing":
             raise InputError("--randomize", None, "timing factors are per dataset: set them "
@@ -197,13 +201,35 @@ def parse(randomize: str | None = None, shifts: tuple[str, ...] = ()) -> Randomi
         if not sep:
             raise InputError("--shift", None, f"expected NAME=VALUE, got {item!r}")
         _known(name, "--shift")
-        fixed[name] = _in_domain(name, _number(value, "--shift"), "--shift")
-        ranges.pop(name, None)
+        number = _in_domain(name, _number(value, "--shift"), "--shift")
+        if name in fixed:
+            raise InputError("--shift", name, f"given twice ({fixed[name]:g} and {number:g}); "
+                             "fix each factor once")  # fmt: skip
+        if name in explicit:
+            raise InputError("--shift", name, f"also drawn by --randomize {name}=LOW:HIGH; "
+                             "fix it (--shift) or draw it (--randomize), not both")  # fmt: skip
+        fixed[name] = number
+        ranges.pop(name, None)  # a group's factor fixed by --shift is not drawn
     order = list(FACTORS)
     return Randomization(
         ranges=tuple(sorted(ranges.items(), key=lambda kv: order.index(kv[0]))),
         fixed=tuple(sorted(fixed.items(), key=lambda kv: order.index(kv[0]))),
     )
+
+
+def check_rate(randomization: "Randomization", timestep_s: float) -> None:
+    """Refuses a ``log_rate_hz`` above the simulation's rate (1 / ``timestep_s``).
+
+    A log cannot be sampled faster than the physics steps; 0 means the simulation's rate.
+
+    Raises:
+      InputError: naming ``--shift log_rate_hz``, its value and the simulation's rate.
+    """
+    rate = dict(randomization.fixed).get("log_rate_hz", 0.0)
+    if rate > 0 and rate > (1.0 + 1e-9) / timestep_s:
+        raise InputError("--shift", "log_rate_hz", f"{rate:g} Hz is above the simulation's "
+                         f"{1.0 / timestep_s:g} Hz (1 / the robot's timestep): a log cannot be "
+                         "sampled faster than the physics (0: the simulation's rate)")  # fmt: skip
 
 
 def _in_domain(name: str, value: float, option: str) -> float:
@@ -435,6 +461,7 @@ __all__ = [
     "FACTORS",
     "FACTOR_KEY_TAG",
     "GROUPS",
+    "check_rate",
     "NOMINAL",
     "Factor",
     "Randomization",
