@@ -673,6 +673,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             randomization=randomization,
             wait_s=args.wait_s,
         )
+    for r in manifest.get("regenerated", []):
+        print(f"{args.out}: regenerated {r['file']} ({r['problem']})")
     c = manifest["counts"]
     print(
         f"wrote {args.out}: {c['rollouts']} rollouts x {seconds:g} s, "

@@ -26,6 +26,20 @@ umask, 0644 by default), so an interrupted run leaves only whole chunks, and a
 rerun with the same arguments resumes at the first missing one; every chunk of
 a dataset holds the same keys.
 
+Each chunk's manifest entry records the file's size (``bytes``), its
+checksum (``sha256``, ``DIGEST``) and the CRC-32 of each of its arrays
+(``crc32``, as the zip directory holds them); a chunk's bytes depend only on
+its arrays (``_save_chunk``), so a regenerated chunk has the same checksum.
+Every reader (``read_chunk``) refuses a damaged chunk with an ``InputError``
+naming the file: missing, empty, another size, not a whole zip archive,
+other CRC-32s (e.g. another dataset's chunk), an array missing or failing its
+CRC-32 as it is read, other rollout counts. The whole-file checksum is
+compared on a resume (``DatasetWriter.has_chunk``, which then writes a
+damaged chunk again), by ``merge`` and ``verify_chunk``, and on every read
+only with ``VERIFY_CHECKSUM``. Manifests written before these fields (format
+1 all the same) get the checks their entries allow: the zip structure, the
+CRC-32 of each array read, the rollout counts.
+
 Several processes (``jaxslip.sharding``: one job over several hosts) write
 one dataset folder on shared storage together: each process writes only the
 chunks it owns (``sharding.owned``: chunk c is process c mod P's), never the
@@ -38,12 +52,15 @@ arrays ``load_rollouts`` would return); ``load_manifest``, ``iter_chunks``-free
 ``load_rollouts`` and ``describe`` take one wherever they take a directory.
 """
 
+import hashlib
 import json
 import os
 import pathlib
 import platform
 import time
-from collections.abc import Iterator
+import zipfile
+import zlib
+from collections.abc import Callable, Iterator
 from typing import NamedTuple
 
 import numpy as np
@@ -55,11 +72,229 @@ MANIFEST = "manifest.json"
 FORMAT_VERSION = 1
 ALWAYS_LOADED = ("t", "valid", "rollout_index")  # loaded whatever keys are asked for
 WAIT_S = 1800.0  # several processes: longest wait for another process's next chunk [s]
+DIGEST = "sha256"  # the hashlib algorithm of a chunk entry's checksum (the entry's key)
+# Whether readers also hash every chunk whole (DIGEST). They always check its size, the
+# CRC-32 of each member (the zip directory, against the manifest's) and each array they read
+# (against its CRC-32), which costs next to nothing; the whole-file hash reads everything
+# again: 64 rollouts x 10 s (262 MiB, page cache, 2 cores), 4 arrays 0.13 s -> 0.34 s, all
+# 0.51 s -> 0.77 s (sha256 at about 1 GiB/s).
+# Resumes (``DatasetWriter.has_chunk``), ``merge`` and ``verify_chunk`` hash every chunk.
+VERIFY_CHECKSUM = False
+REGENERATE = (
+    "rerun the jaxslip simulate command that wrote the dataset (same arguments) to regenerate it"
+)
+_ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # chunk members' timestamp: the same arrays, the same bytes
+# what a damaged chunk can raise while numpy and zipfile read it
+_READ_ERRORS = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error,
+                NotImplementedError)  # fmt: skip
 
 
 def chunk_name(index: int) -> str:
     """File name of chunk ``index``."""
     return f"chunk_{index:05d}.npz"
+
+
+def file_digest(path: str | os.PathLike) -> str:
+    """The hex checksum (``DIGEST``) of a file's bytes, read in blocks."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, DIGEST).hexdigest()
+
+
+def _member_crcs(path: pathlib.Path) -> dict[str, str]:
+    """``{array: CRC-32 (8 hex digits)}`` of a chunk, from its zip directory (no data read)."""
+    with zipfile.ZipFile(path) as zf:
+        return {i.filename.removesuffix(".npy"): f"{i.CRC:08x}" for i in zf.infolist()}
+
+
+def _save_chunk(f, arrays: dict) -> None:
+    """Writes ``arrays`` to the open file ``f`` as an uncompressed ``.npz``, reproducibly.
+
+    ``np.savez`` stamps each member with the time of writing; here every
+    member has the same fixed timestamp and the members come in key order,
+    so the same arrays give the same bytes (and checksum) whenever and
+    wherever they are written: a regenerated chunk is the original, bit for bit.
+    """
+    with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for key in sorted(arrays):
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_TIME)
+            with zf.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(arrays[key]), allow_pickle=False)
+
+
+def _fix(entry: dict | None) -> str:
+    """What to do about a damaged chunk: regenerate it where it was simulated."""
+    source = (entry or {}).get("source")
+    if isinstance(source, dict) and source.get("dataset"):  # a merged dataset's link
+        return (f"regenerate it in {source['dataset']} (rerun the jaxslip simulate command that "
+                "wrote it), then merge again")  # fmt: skip
+    return REGENERATE
+
+
+def check_chunk_file(
+    path: str | os.PathLike, entry: dict | None = None, checksum: bool | None = None
+) -> None:
+    """Checks a chunk file against its manifest entry, before it is read.
+
+    Checks that the file exists and is not empty, its size (the entry's
+    ``bytes``), its checksum (the entry's ``DIGEST`` key, with ``checksum``),
+    that it ends as a zip archive does (a truncated file does not) and that
+    its members' CRC-32s are those the entry records (``crc32``: another
+    dataset's chunk of the same size has other ones). Entries written before
+    these were recorded have none of them: then the zip structure is all
+    that is checked here (``read_chunk`` checks each array it reads against
+    the archive's CRC-32).
+
+    Args:
+      path: the chunk file.
+      entry: its manifest entry (None: none known).
+      checksum: whether to compare the checksum (reads the whole file;
+        None: ``VERIFY_CHECKSUM``).
+
+    Raises:
+      InputError: naming the file and what is wrong with it.
+    """
+    path = pathlib.Path(path)
+    fix = _fix(entry)
+    entry = entry or {}
+    checksum = VERIFY_CHECKSUM if checksum is None else checksum
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise InputError(
+            str(path), None, f"chunk file missing (the manifest lists it); {fix}"
+        ) from None
+    except OSError as err:
+        raise InputError(str(path), None, f"unreadable chunk ({err}); {fix}") from None
+    if size == 0:
+        raise InputError(str(path), None, f"empty chunk file (0 bytes); {fix}")
+    if entry.get("bytes") is not None and size != entry["bytes"]:
+        raise InputError(str(path), None, f"chunk is {size} bytes, the manifest records "
+                         f"{entry['bytes']} (truncated or overwritten); {fix}")  # fmt: skip
+    if checksum and entry.get(DIGEST) is not None:
+        try:
+            digest = file_digest(path)
+        except OSError as err:
+            raise InputError(str(path), None, f"unreadable chunk ({err}); {fix}") from None
+        if digest != entry[DIGEST]:
+            raise InputError(str(path), None, f"{DIGEST} checksum differs from the manifest's "
+                             f"(a damaged chunk, or another dataset's); {fix}")  # fmt: skip
+    if not zipfile.is_zipfile(path):
+        raise InputError(str(path), None, f"not a whole .npz (zip) archive (truncated, or "
+                         f"not a chunk); {fix}")  # fmt: skip
+    if isinstance(entry.get("crc32"), dict):
+        try:
+            crcs = _member_crcs(path)
+        except _READ_ERRORS as err:
+            raise InputError(str(path), None, f"unreadable chunk ({type(err).__name__}: {err}); "
+                             f"{fix}") from None  # fmt: skip
+        for key, crc in entry["crc32"].items():
+            if key not in crcs:
+                raise InputError(str(path), key, f"array missing from the chunk (the manifest "
+                                 f"lists it); {fix}")  # fmt: skip
+            if crcs[key] != crc:
+                raise InputError(str(path), key, f"CRC-32 {crcs[key]} differs from the "
+                                 f"manifest's {crc} (a damaged chunk, or another dataset's); "
+                                 f"{fix}")  # fmt: skip
+
+
+def read_chunk(
+    path: str | os.PathLike,
+    entry: dict | None = None,
+    keys: list[str] | None = None,
+    listed: list[str] | None = None,
+    checksum: bool | None = None,
+) -> dict[str, np.ndarray]:
+    """Reads a chunk's arrays; refuses a damaged chunk rather than return wrong data.
+
+    ``check_chunk_file`` first; then every array read is checked against the
+    archive's CRC-32, the chunk must hold every array the manifest lists and
+    as many rollouts as its entry records.
+
+    Args:
+      path: the chunk file.
+      entry: its manifest entry (None: none known).
+      keys: arrays to read (default: all). ``t``, ``valid`` and
+        ``rollout_index`` are always included.
+      listed: the arrays the manifest lists for every chunk (its ``keys``;
+        None: not recorded).
+      checksum: whether to compare the checksum with the entry's (None:
+        ``VERIFY_CHECKSUM``).
+
+    Raises:
+      InputError: a damaged chunk (naming the file, and the array where one is
+        at fault), or a key the dataset lacks.
+    """
+    path = pathlib.Path(path)
+    check_chunk_file(path, entry, checksum)
+    fix = _fix(entry)
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            present = set(npz.files)
+            lacking = [k for k in (listed or ()) if k not in present]
+            if lacking:
+                raise InputError(str(path), lacking[0], f"array missing from the chunk (the "
+                                 f"manifest lists it); {fix}")  # fmt: skip
+            names = npz.files if keys is None else sorted(set(keys) | set(ALWAYS_LOADED))
+            missing = [k for k in names if k not in present]
+            if missing:
+                raise InputError(str(path), missing[0], "no such array in the dataset")
+            out = {}
+            for k in names:
+                try:
+                    out[k] = npz[k]
+                except _READ_ERRORS as err:
+                    raise InputError(str(path), k, f"unreadable array "
+                                     f"({type(err).__name__}: {err}); {fix}") from None  # fmt: skip
+    except InputError:
+        raise
+    except _READ_ERRORS as err:
+        raise InputError(str(path), None, f"unreadable chunk ({type(err).__name__}: {err}); "
+                         f"{fix}") from None  # fmt: skip
+    n = (entry or {}).get("rollouts")
+    if n is not None and "valid" in out and out["valid"].shape[:1] != (n,):
+        raise InputError(str(path), "valid", f"holds {len(out['valid'])} rollouts, the "
+                         f"manifest records {n}; {fix}")  # fmt: skip
+    return out
+
+
+def verify_chunk(
+    path: str | os.PathLike, entry: dict | None = None, listed: list[str] | None = None
+) -> None:
+    """Checks a whole chunk file, as a resume does before it keeps a chunk.
+
+    With the entry's checksum: size and checksum (``check_chunk_file``).
+    Without (older manifests): every member's CRC-32, the arrays the manifest
+    lists and the number of rollouts, streamed without loading the arrays.
+
+    Args:
+      path: the chunk file.
+      entry: its manifest entry (None: none known).
+      listed: the arrays the manifest lists for every chunk (None: not recorded).
+
+    Raises:
+      InputError: the chunk is damaged (naming the file and what is wrong).
+    """
+    path = pathlib.Path(path)
+    check_chunk_file(path, entry, checksum=True)
+    if (entry or {}).get(DIGEST) is not None:
+        return  # the bytes written, exactly
+    fix = _fix(entry)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = zf.testzip()
+            if bad is not None:
+                raise InputError(str(path), bad.removesuffix(".npy"), f"CRC-32 check failed; {fix}")
+            present = {n.removesuffix(".npy") for n in zf.namelist()}
+    except InputError:
+        raise
+    except _READ_ERRORS as err:
+        raise InputError(str(path), None, f"unreadable chunk ({type(err).__name__}: {err}); "
+                         f"{fix}") from None  # fmt: skip
+    lacking = [k for k in (listed or ()) if k not in present]
+    if lacking:
+        raise InputError(str(path), lacking[0], f"array missing from the chunk (the manifest "
+                         f"lists it); {fix}")  # fmt: skip
+    read_chunk(path, entry, ["valid"], checksum=False)  # the rollouts it holds
 
 
 def versions() -> dict:
@@ -167,19 +402,43 @@ class DatasetWriter:
         else:
             self.chunks = []
             self.keys = None
+        # chunks a resume found damaged (``has_chunk``), to be written again
+        self.regenerated: list[dict] = []
         if self.lead:
             self._write_manifest(complete=False)
 
     def has_chunk(self, index: int) -> bool:
-        """Whether chunk ``index`` was already written (by this or an earlier run).
+        """Whether chunk ``index`` was already written, whole (by this or an earlier run).
 
-        Shared: its file exists (any process's, this run's or an earlier one's).
+        Listed in the manifest (shared: its file exists, any process's, this
+        run's or an earlier one's) and intact (``verify_chunk``: size and
+        checksum where the manifest records them, else every member's CRC-32).
+        A damaged chunk is not kept: it is added to ``regenerated`` (index,
+        file and what is wrong) and counts as missing, so a resume writes it
+        again. An intact chunk of an older manifest gets its size and checksum
+        recorded (in the manifest the run writes next).
         """
-        exists = (self.dir / chunk_name(index)).exists()
-        return exists and (self.shared or any(c["index"] == index for c in self.chunks))
+        path = self.dir / chunk_name(index)
+        entry = next((c for c in self.chunks if c["index"] == index), None)
+        if not path.exists() or (entry is None and not self.shared):
+            return False
+        try:
+            verify_chunk(path, entry, self.keys)
+        except InputError as err:
+            self.regenerated = [r for r in self.regenerated if r["index"] != index]
+            self.regenerated.append({"index": index, "file": chunk_name(index),
+                                     "problem": err.problem})  # fmt: skip
+            return False
+        if entry is not None and entry.get(DIGEST) is None:  # an older manifest's: record them
+            entry.update({"bytes": path.stat().st_size, DIGEST: file_digest(path),
+                          "crc32": _member_crcs(path)})  # fmt: skip
+        return True
 
     def write_chunk(self, index: int, arrays: dict) -> None:
         """Writes one chunk of rollouts atomically and records it in the manifest.
+
+        The entry records the file's size (``bytes``), checksum (``DIGEST``)
+        and its arrays' CRC-32s (``crc32``), which readers check.
 
         Raises:
           InputError: the chunk's keys differ from those of the chunks already
@@ -194,13 +453,17 @@ class DatasetWriter:
             )
         self.keys = keys
         n = int(arrays["valid"].shape[0])
-        atomic_write_bytes(self.dir / chunk_name(index), lambda f: np.savez(f, **arrays))
+        path = self.dir / chunk_name(index)
+        atomic_write_bytes(path, lambda f: _save_chunk(f, arrays))
         entry = {
             "index": index,
             "file": chunk_name(index),
             "rollouts": n,
             "first_rollout": int(arrays["rollout_index"][0]),
             "valid": int(np.sum(arrays["valid"])),
+            "bytes": path.stat().st_size,
+            DIGEST: file_digest(path),  # of the file on disk (from the page cache)
+            "crc32": _member_crcs(path),
         }
         self.chunks = [c for c in self.chunks if c["index"] != index] + [entry]
         self.chunks.sort(key=lambda c: c["index"])
@@ -213,17 +476,24 @@ class DatasetWriter:
         """Marks the dataset complete; returns the final manifest.
 
         Shared (the lead only): first waits until the files of chunks
-        ``0 .. n_chunks - 1`` exist, then lists them from the files themselves.
+        ``0 .. n_chunks - 1`` exist and are intact, then lists them from the
+        files themselves (a damaged chunk's owner writes it again on resume:
+        it counts as missing until then; where the manifest of an earlier run
+        records a checksum, the file must match it).
 
         Raises:
-          InputError: shared, and no further chunk file appeared for ``wait_s``
-            seconds (naming the first missing chunk), or chunks with other keys.
+          InputError: shared, and no further chunk file appeared (or a damaged
+            one was not replaced) for ``wait_s`` seconds (naming the first
+            missing chunk), or chunks with other keys.
         """
         if self.shared:
             if n_chunks is None:
                 raise ValueError("a shared DatasetWriter needs n_chunks to finish")
-            wait_for_chunks(self.dir, n_chunks, wait_s)
-            self.chunks = [_chunk_entry(self.dir, b) for b in range(n_chunks)]
+            known = {c["index"]: c for c in self.chunks}
+            found = wait_for_chunks(
+                self.dir, n_chunks, wait_s, check=lambda b: _chunk_entry(self.dir, b, known.get(b))
+            )
+            self.chunks = [found[b] for b in range(n_chunks)]
             keys = {tuple(c.pop("keys")) for c in self.chunks}
             if len(keys) > 1:
                 raise InputError(str(self.dir), "keys", f"chunks hold different arrays: {keys}")
@@ -264,47 +534,107 @@ class DatasetWriter:
         return manifest
 
 
-def wait_for_chunks(directory: str | os.PathLike, n_chunks: int, wait_s: float = WAIT_S) -> None:
+def wait_for_chunks(
+    directory: str | os.PathLike,
+    n_chunks: int,
+    wait_s: float = WAIT_S,
+    check: Callable[[int], dict] | None = None,
+) -> dict[int, dict]:
     """Waits until the files of chunks ``0 .. n_chunks - 1`` exist in ``directory``.
 
     The clock restarts whenever another chunk appears, so a slow job that
     makes progress never times out; a process that died does.
 
+    Args:
+      directory: the dataset folder.
+      n_chunks: how many chunks the dataset has.
+      wait_s: the longest wait without progress [s].
+      check: with it, a chunk's file counts only once ``check(index)``
+        returns (its result is kept) rather than raise ``InputError`` (a
+        damaged file, which its owner is to write again); a file that failed
+        is checked again when it changes (size, time or inode).
+
+    Returns:
+      ``{index: check(index)}`` (with ``check``; else an empty dict).
+
     Raises:
-      InputError: no new chunk for ``wait_s`` seconds (naming the first missing one).
+      InputError: no new chunk for ``wait_s`` seconds (naming the first
+        missing one, or what is wrong with the first damaged one).
     """
     directory = pathlib.Path(directory)
-    missing = [b for b in range(n_chunks) if not (directory / chunk_name(b)).exists()]
+    found: dict[int, dict] = {}
+    failed: dict[int, tuple] = {}  # index -> (file signature, problem) of a damaged chunk
+
+    def ready(b: int) -> bool:
+        path = directory / chunk_name(b)
+        try:
+            st = path.stat()
+        except OSError:
+            return False
+        if check is None:
+            return True
+        sig = (st.st_ino, st.st_size, st.st_mtime_ns)
+        if b in failed and failed[b][0] == sig:
+            return False
+        try:
+            found[b] = check(b)
+        except InputError as err:
+            failed[b] = (sig, err.problem)
+            return False
+        failed.pop(b, None)
+        return True
+
+    missing = [b for b in range(n_chunks) if not ready(b)]
     last = time.monotonic()
     pause = 0.05
     while missing:
         time.sleep(pause)
         pause = min(2 * pause, 1.0)
-        still = [b for b in missing if not (directory / chunk_name(b)).exists()]
+        still = [b for b in missing if not ready(b)]
         if len(still) < len(missing):
             last = time.monotonic()
         elif time.monotonic() - last > wait_s:
-            raise InputError(
-                str(directory / chunk_name(still[0])),
-                None,
+            damaged = failed.get(still[0])
+            problem = (
                 f"{len(still)} of {n_chunks} chunks still missing after {wait_s:g} s without "
                 "progress; did a process of the job stop? Rerun the same command on every "
-                "process to resume",
+                "process to resume"
             )
+            if damaged is not None:
+                problem = f"still damaged after {wait_s:g} s ({damaged[1]})"
+            raise InputError(str(directory / chunk_name(still[0])), None, problem)
         missing = still
+    return found
 
 
-def _chunk_entry(directory: pathlib.Path, index: int) -> dict:
-    """A manifest's entry for a chunk, read from its file (with its ``keys``, for a check)."""
+def _chunk_entry(directory: pathlib.Path, index: int, known: dict | None = None) -> dict:
+    """A manifest's entry for a chunk, read from its file (with its ``keys``, for a check).
+
+    Args:
+      directory: the dataset folder.
+      index: the chunk.
+      known: its entry in an earlier manifest, if any: a recorded size and
+        checksum must match (the same arrays give the same bytes).
+
+    Raises:
+      InputError: the chunk is damaged or unreadable.
+    """
     path = directory / chunk_name(index)
+    known = {k: known[k] for k in ("bytes", DIGEST, "crc32") if k in known} if known else None
+    check_chunk_file(path, known, checksum=False)
     try:
-        with np.load(path) as npz:
-            valid, first = npz["valid"], npz["rollout_index"]
-            keys = sorted(npz.files)
-    except (OSError, ValueError, KeyError) as err:
+        digest = file_digest(path)
+    except OSError as err:
         raise InputError(str(path), None, f"unreadable chunk ({err})") from None
+    if known and known.get(DIGEST, digest) != digest:
+        check_chunk_file(path, known, checksum=True)  # names what is wrong
+    arrays = read_chunk(path, known, ["valid", "rollout_index"], checksum=False)
+    crcs = _member_crcs(path)
+    valid, first = arrays["valid"], arrays["rollout_index"]
     return {"index": index, "file": chunk_name(index), "rollouts": int(valid.shape[0]),
-            "first_rollout": int(first[0]), "valid": int(np.sum(valid)), "keys": keys}  # fmt: skip
+            "first_rollout": int(first[0]), "valid": int(np.sum(valid)),
+            "bytes": path.stat().st_size, DIGEST: digest, "crc32": crcs,
+            "keys": sorted(crcs)}  # fmt: skip
 
 
 def _identity(header: dict) -> dict:
@@ -399,20 +729,15 @@ def iter_chunks(
       directory: dataset directory.
       keys: arrays to load (default: all). ``t``, ``valid`` and
         ``rollout_index`` are always included.
+
+    Raises:
+      InputError: not a dataset, a damaged chunk (``read_chunk``: size,
+        checksum, zip structure, CRC-32, arrays, rollouts), or a key it lacks.
     """
     directory = pathlib.Path(directory)
     manifest = _read_manifest(directory)
     for entry in sorted(manifest["chunks"], key=lambda c: c["first_rollout"]):
-        path = directory / entry["file"]
-        try:
-            with np.load(path) as npz:
-                names = npz.files if keys is None else sorted(set(keys) | set(ALWAYS_LOADED))
-                missing = [k for k in names if k not in npz.files]
-                if missing:
-                    raise InputError(str(path), missing[0], "no such array in the dataset")
-                yield {k: npz[k] for k in names}
-        except (OSError, ValueError) as err:
-            raise InputError(str(path), None, f"unreadable chunk ({err})") from None
+        yield read_chunk(directory / entry["file"], entry, keys, manifest.get("keys"))
 
 
 def load_rollouts(directory: Source, keys: list[str] | None = None) -> dict[str, np.ndarray]:
@@ -429,8 +754,8 @@ def load_rollouts(directory: Source, keys: list[str] | None = None) -> dict[str,
         ``rollout_index`` are always included.
 
     Raises:
-      InputError: not a dataset, a chunk unreadable, or a key it lacks
-        (naming the file or in-memory dataset and the key).
+      InputError: not a dataset, a chunk damaged or unreadable (``read_chunk``),
+        or a key it lacks (naming the file or in-memory dataset and the key).
     """
     if isinstance(directory, MemoryDataset):
         arrays = directory.arrays
@@ -447,6 +772,15 @@ def load_rollouts(directory: Source, keys: list[str] | None = None) -> dict[str,
         if k != "t":
             out[k] = np.concatenate([c[k] for c in chunks], axis=0)
     return out
+
+
+def _merge_robot(manifest: dict):
+    """A manifest's robot as merge compares it: without the joints' ``limits``.
+
+    Recorded since 2026-12-24; the simulation does not depend on whether they are.
+    """
+    robot = manifest.get("robot")
+    return {k: v for k, v in robot.items() if k != "limits"} if isinstance(robot, dict) else robot
 
 
 # what datasets must share to be merged: everything that shapes a rollout but its seed
@@ -517,9 +851,10 @@ def merge(inputs: list[str | os.PathLike], out_dir: str | os.PathLike) -> dict:
 
     Raises:
       InputError: fewer than two inputs, an input not a complete dataset or
-        missing a chunk, a field of ``MERGE_FIELDS`` that differs (naming it,
-        e.g. ``config.batch_rollouts``), a seed in two inputs, ``out_dir``
-        existing or being an input.
+        missing a chunk or holding a damaged one (``verify_chunk``), a field
+        of ``MERGE_FIELDS`` that differs (naming it, e.g.
+        ``config.batch_rollouts``), a seed in two inputs, ``out_dir`` existing
+        or being an input.
     """
     if len(inputs) < 2:
         raise InputError("jaxslip merge", "DIR", f"needs two datasets or more, got {len(inputs)}")
@@ -533,7 +868,7 @@ def merge(inputs: list[str | os.PathLike], out_dir: str | os.PathLike) -> dict:
         raise InputError("--out", None, f"folder {out.parent} does not exist")
     dirs = [pathlib.Path(d) for d in inputs]
     manifests = [_read_manifest(d) for d in dirs]
-    first = _identity(manifests[0]) | {"robot": manifests[0].get("robot"),
+    first = _identity(manifests[0]) | {"robot": _merge_robot(manifests[0]),
                                        "keys": manifests[0].get("keys")}  # fmt: skip
     seeds: dict = {}
     for d, m in zip(dirs, manifests, strict=True):
@@ -541,7 +876,7 @@ def merge(inputs: list[str | os.PathLike], out_dir: str | os.PathLike) -> dict:
         if not m.get("complete"):
             why = "still being written, or interrupted: rerun its simulate command first"
             raise InputError(where, "complete", why)
-        mine = _identity(m) | {"robot": m.get("robot"), "keys": m.get("keys")}
+        mine = _identity(m) | {"robot": _merge_robot(m), "keys": m.get("keys")}
         for field in MERGE_FIELDS:
             found = _difference(mine.get(field), first.get(field), field)
             if found:
@@ -559,8 +894,8 @@ def merge(inputs: list[str | os.PathLike], out_dir: str | os.PathLike) -> dict:
         for d, m in zip(dirs, manifests, strict=True):
             for entry in sorted(m["chunks"], key=lambda c: c["first_rollout"]):
                 src = d / entry["file"]
-                if not src.exists():
-                    raise InputError(str(src), None, "chunk listed in the manifest is missing")
+                verify_chunk(src, entry, m.get("keys"))  # never link a damaged chunk
+                digest = entry.get(DIGEST) or file_digest(src)
                 index = len(chunks)
                 link = _link(src, tmp / chunk_name(index))
                 source = entry.get("source") or {"dataset": str(d.resolve()), "file": entry["file"],
@@ -572,6 +907,9 @@ def merge(inputs: list[str | os.PathLike], out_dir: str | os.PathLike) -> dict:
                         "rollouts": entry["rollouts"],
                         "first_rollout": position,
                         "valid": entry["valid"],
+                        "bytes": src.stat().st_size,
+                        DIGEST: digest,
+                        "crc32": entry.get("crc32") or _member_crcs(src),
                         "source": source,
                         "link": link,
                     }

@@ -419,16 +419,15 @@ def _run(
         }
     if keep and shared:
         full = data.load_rollouts(out_dir)
+    if writer is not None:  # this process's damaged chunks, written again (not on disk)
+        manifest = {**manifest, "regenerated": sorted(writer.regenerated, key=lambda r: r["index"])}
     return manifest, (full if keep else None)
 
 
 def _read_chunk(writer: data.DatasetWriter, b: int) -> dict:
-    path = writer.dir / data.chunk_name(b)
-    try:
-        with np.load(path) as npz:
-            return {k: npz[k] for k in npz.files}
-    except (OSError, ValueError) as err:
-        raise InputError(str(path), None, f"unreadable chunk ({err})") from None
+    """A chunk already on disk (``writer.has_chunk`` checked it), read and checked again."""
+    entry = next((c for c in writer.chunks if c["index"] == b), None)
+    return data.read_chunk(writer.dir / data.chunk_name(b), entry, None, writer.keys)
 
 
 def _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale,
@@ -525,8 +524,15 @@ def generate_dataset(
     same job (any number of processes) resumes: chunks whose files exist are
     skipped.
 
+    A resume checks each chunk it keeps (``data.DatasetWriter.has_chunk``:
+    size and checksum where the manifest records them, else that it is a
+    whole archive) and writes a damaged one again, the same bytes as the
+    original (same seed).
+
     Returns:
-      The final manifest (dict).
+      The final manifest (dict), plus ``regenerated``: the chunks this process
+      found damaged and wrote again, each ``{"index", "file", "problem"}``
+      (a list, empty for none; this key is not written to the manifest file).
     """
     plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
                  noise_scale, record, physics, randomization)  # fmt: skip

@@ -47,9 +47,11 @@ def _available(data_src) -> set[str]:
         return set(data_src.arrays)
     try:
         manifest = data.load_manifest(data_src)
-        with np.load(pathlib.Path(data_src) / manifest["chunks"][0]["file"]) as npz:
-            return set(npz.files)
-    except (InputError, OSError, ValueError, IndexError, KeyError):
+        if manifest.get("keys"):
+            return set(manifest["keys"])
+        first = manifest["chunks"][0]
+        return set(data.read_chunk(pathlib.Path(data_src) / first["file"], first))
+    except (InputError, OSError, ValueError, IndexError, KeyError, TypeError):
         return set()  # loading the dataset reports what is wrong
 
 
