@@ -285,3 +285,21 @@ def test_warp_rollout_is_reproducible_and_its_manifest_says_warp(tmp_path):
         np.testing.assert_array_equal(v, b.arrays[k], err_msg=k)
     with pytest.raises(InputError, match="holds a different dataset"):
         generate.generate_dataset(tmp_path / "a", **kw)
+
+
+@pytest.mark.parametrize("name", ["hyq", "go1"])
+def test_recorded_torque_is_mujocos_actuator_force(name):
+    """``tau`` is computed from the controls (issue 31: Warp's GPU read-out held ~0), and
+    equals C MuJoCo's ``actuator_force`` bit for bit, inside and beyond the motors' limits."""
+    robot = robots.load(name)
+    model = robot.mj_model()
+    d = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    index = np.asarray(robot.actuator_index)
+    for scale in (0.5, 3.0):  # inside the limits, and far beyond them
+        ctrl = (rng.normal(0, scale, model.nu) * robot.torque_limit_nm.max()).astype(np.float32)
+        d.ctrl[:] = ctrl
+        mujoco.mj_forward(model, d)
+        got = np.asarray(simulate.delivered_torque(model, jnp.asarray(ctrl), index))
+        np.testing.assert_array_equal(got, d.actuator_force[index].astype(np.float32))
+    assert np.abs(got).max() == pytest.approx(robot.torque_limit_nm.max())

@@ -177,6 +177,31 @@ def joints_of(robot: Robot, qpos: jax.Array, qvel: jax.Array) -> tuple[jax.Array
     return _take(qpos, robot.qpos_index), _take(qvel, robot.dof_index)
 
 
+def delivered_torque(mx: mjx.Model, ctrl: jax.Array, index) -> jax.Array:
+    """The torques the robot's motors deliver for ``ctrl``: MuJoCo's ``actuator_force``.
+
+    A robot's actuators are gear-1 torque motors (``robots.build`` refuses others),
+    so their force is the control clipped to ``ctrlrange`` (and ``forcerange``):
+    computed here, equal bit for bit to MJX's ``actuator_force``, rather than read
+    back from the step, whose read-out under MuJoCo Warp on a GPU held ~0 (issue 31:
+    ``tau`` p99 2.5 Nm with Warp, 103 Nm with MJX, every other record equal).
+
+    Args:
+      mx: the model the step ran with.
+      ctrl: (nu,) the step's controls.
+      index: (12,) the robot's actuators (``Robot.actuator_index``), jaxslip's joint order.
+
+    Returns:
+      (12,) delivered joint torques [Nm].
+    """
+    index = np.asarray(index)
+    u = ctrl[index]
+    lo, hi = jnp.asarray(mx.actuator_ctrlrange)[index].T
+    u = jnp.where(np.asarray(mx.actuator_ctrllimited)[index], jnp.clip(u, lo, hi), u)
+    f_lo, f_hi = jnp.asarray(mx.actuator_forcerange)[index].T
+    return jnp.where(np.asarray(mx.actuator_forcelimited)[index], jnp.clip(u, f_lo, f_hi), u)
+
+
 def _ctrl(robot: Robot, tau: jax.Array, nu: int) -> jax.Array:
     """MuJoCo's ctrl (nu,) of joint torques (12,) in jaxslip's order."""
     if robot.actuator_index == tuple(range(nu)):
@@ -372,7 +397,8 @@ def _step(
             stepped = stepped.replace(
                 qfrc_applied=stepped.qfrc_applied.at[ids.dofs].set(friction_nm)
             )
-        new_data = mjx.step(mx.replace(geom_friction=friction, **fields), stepped)
+        mx_step = mx.replace(geom_friction=friction, **fields)
+        new_data = mjx.step(mx_step, stepped)
 
     # true normal force of each foot at t_k (from the solve of this step)
     normal = phys.foot_normal_forces(robot, new_data)
@@ -382,7 +408,7 @@ def _step(
         qpos=data.qpos,
         qvel=data.qvel,
         actuator_force=randomize.sensor_torque(
-            _take(new_data.actuator_force, robot.actuator_index), factors
+            delivered_torque(mx_step, ctrl, robot.actuator_index), factors
         ),  # at t_k, as qacc
         base_acc_w=new_data.qacc[:3],
         noise_key=key_noise,
