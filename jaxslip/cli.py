@@ -758,7 +758,24 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         f"{args.log}: {n_t} samples, detector {config.detector}; flagged samples per leg: "
         f"{flagged}; wrote {args.out}"
     )
+    if "filter_reset" in result:
+        _say_filter(args.log, log["t"], result)
     return 0
+
+
+def _say_filter(source: str, t, result: dict) -> None:
+    """One line where the estimator's filter rejected samples or reset (nothing otherwise)."""
+    import numpy as np
+
+    resets = np.flatnonzero(result["filter_reset"])
+    imu = int(np.sum(result["filter_imu_rejected"]))
+    legs = int(np.sum(result["filter_rejected"]))
+    if not (resets.size or imu or legs):
+        return
+    where = ", ".join(f"{t[k]:.3f} s" for k in resets[:5]) + (" ..." if resets.size > 5 else "")
+    print(f"{source}: note: the filter rejected {imu} IMU samples and {legs} leg innovations "
+          f"(non-finite or absurd) and reset {resets.size} times" + (f", at t = {where}"
+          if resets.size else ""))  # fmt: skip
 
 
 def _float_list(text: str) -> tuple[float, ...]:

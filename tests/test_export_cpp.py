@@ -365,7 +365,7 @@ def test_cli_export(tmp_path, capsys):
     clash.mkdir()
     (clash / export_cpp.HEADER).write_text((cfg_path).read_text())
     cases = [
-        (["--cpp", str(clash / export_cpp.HEADER), "--out", str(clash)], "is an input"),
+        (["--cpp", str(clash / export_cpp.HEADER), "--out", str(clash)], "of this command"),
         (["--cpp", str(cfg_path), "--out", str(cfg_path)], "is not a folder"),
         (["--cpp", str(tmp_path / "none.json"), "--out", str(out)], "cannot read config"),
         (["--cpp", str(cfg_path), "--out", str(tmp_path / "a" / "b")], "does not exist"),

@@ -6,7 +6,10 @@ Mahalanobis gate) gives per leg the innovation y_i = z_i − v⁻, taken before
 the update: minus the foot's estimated world-frame velocity, in B. Its part
 orthogonal to gravity is the foot's horizontal speed in W (``slip_speed``),
 low-pass filtered as in SPEC §10. A stance foot that slides is a measurement
-that disagrees with the filter.
+that disagrees with the filter. Where the filter rejects a leg's innovation (not
+finite or absurd, or its IMU sample rejected: ``jaxslip.estimate``'s recovery, issue
+30), that leg's filtered slip speed holds its previous value: a corrupt sample neither
+poisons the low-pass nor reads as a slip.
 
 Rule (``rule``), per leg, with hysteresis θ_off = h θ_on (h ∈ (0, 1]) and a
 debounce D (the speed stays above θ_on for D before the flag rises; touchdown
@@ -133,6 +136,11 @@ class Signals(NamedTuple):
       innovation_b: (T, 4, 3) innovations in B [m/s].
       force_ratio: (T, 4) r = ‖F̂‖ / F_min of the torque contact estimate (the log's
         ``contact_force_ratio``), or None where the log has none (``flag_gate``).
+      filter_rejected: (T, 4) int32, 1 where the filter rejected leg i's innovation
+        (its slip speed then holds; ``jaxslip.estimate`` recovery), or None.
+      filter_imu_rejected: (T,) int32, 1 where the filter rejected the IMU sample
+        (prediction skipped), or None.
+      filter_reset: (T,) int32, 1 where the filter's diverged state was reset, or None.
     """
 
     contact: jax.Array
@@ -143,6 +151,9 @@ class Signals(NamedTuple):
     base_vel_b: jax.Array
     innovation_b: jax.Array
     force_ratio: jax.Array | None = None
+    filter_rejected: jax.Array | None = None
+    filter_imu_rejected: jax.Array | None = None
+    filter_reset: jax.Array | None = None
 
 
 class Carry(NamedTuple):
@@ -202,12 +213,14 @@ def signals_fn(log: Mapping[str, jax.Array], params: Params, carry=None, tempera
         u, a = x
         state, out = estimate.step(state, u, fparams, t_gate)
         speed = estimate.slip_speed(out.innovation_b, u.gravity_b)
-        y = jnp.where(no_filter, speed, signals.lowpass_update(y, speed, a))
+        new = jnp.where(no_filter, speed, signals.lowpass_update(y, speed, a))
+        y = jnp.where(out.rejected > 0, y, new)  # a rejected innovation: hold
         return (state, y), (out, y)
 
     (state, y), (out, speed) = lax.scan(step, (state0, y0), (inputs, gain), unroll=scan_unroll())
     sig = Signals(log["contact"], inputs.dt, speed, out.mahalanobis, out.weight,
-                  out.base_vel_b, out.innovation_b, log.get("contact_force_ratio"))  # fmt: skip
+                  out.base_vel_b, out.innovation_b, log.get("contact_force_ratio"),
+                  out.rejected, out.imu_rejected, out.reset)  # fmt: skip
     return sig, Carry(state, signals.LowpassCarry(y, t[-1]))
 
 
@@ -308,14 +321,24 @@ def soft_scales_fn(sig: Signals, stance, params: Params) -> jax.Array:
 
 
 def outputs_fn(sig: Signals) -> dict:
-    """SPEC §11 outputs of ``jaxslip detect --out`` besides slip and contact."""
-    return {
+    """SPEC §11 outputs of ``jaxslip detect --out`` besides slip and contact.
+
+    With the filter's recovery (issue 30): ``filter_reset`` (T,) bool, where the
+    diverged filter was re-initialised from leg odometry; ``filter_imu_rejected`` (T,)
+    bool, where the IMU sample was rejected (its prediction skipped);
+    ``filter_rejected`` (T, 4) bool, where leg i's innovation was rejected (weight 0).
+    """
+    out = {
         "slip_speed": sig.slip_speed,
         "base_vel_b": sig.base_vel_b,
         "innovation_b": sig.innovation_b,
         "mahalanobis": sig.mahalanobis,
         "weight": sig.weight,
     }
+    for key in ("filter_reset", "filter_imu_rejected", "filter_rejected"):
+        if getattr(sig, key) is not None:
+            out[key] = getattr(sig, key) > 0
+    return out
 
 
 class Stream:
@@ -375,12 +398,16 @@ class Stream:
         ratio = sample.get("contact_force_ratio")
         ratio = None if ratio is None else _seq(ratio)
         bits = 0
+        rejected = out.rejected
         for i, (ux, uy, uz) in enumerate(out.innovation_b):
-            along = ux * gx + uy * gy + uz * gz  # estimate.slip_speed
-            hx, hy, hz = ux - along * gx, uy - along * gy, uz - along * gz
-            speed = sqrt(hx * hx + hy * hy + hz * hz)
-            if a is not None:
-                speed = signals.lowpass_update(y[i], speed, a)
+            if rejected[i]:  # the filter rejected this innovation: the speed holds
+                speed = y[i]
+            else:
+                along = ux * gx + uy * gy + uz * gz  # estimate.slip_speed
+                hx, hy, hz = ux - along * gx, uy - along * gy, uz - along * gz
+                speed = sqrt(hx * hx + hy * hy + hz * hz)
+                if a is not None:
+                    speed = signals.lowpass_update(y[i], speed, a)
             y[i] = speed
             alpha = bool(contact[i])
             if ratio is not None:

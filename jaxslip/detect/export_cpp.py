@@ -172,7 +172,13 @@ def _thesis_params(stream) -> str:
 
 
 def _estimator_params(stream) -> str:
-    """``kParams`` of the estimator from its Python stepper (``estimator.Stream``)."""
+    """``kParams`` of the estimator from its Python stepper (``estimator.Stream``).
+
+    With the filter's recovery bounds (``jaxslip.estimate._filter.MAX_*``, issue 30),
+    squared as ``jaxslip.estimate.stream`` compares them.
+    """
+    from jaxslip.estimate import stream as filter_stream  # the bounds' squares, one place
+
     f = stream._filter  # estimate.StreamingFilter, at rest (its initial state)
     lowpass = stream._rc is not None
     return (
@@ -193,6 +199,10 @@ def _estimator_params(stream) -> str:
         f"    /* pvb0 */ {_array(f._pvb)},\n"
         f"    /* pbb0 */ {_array(f._pbb)},\n"
         f"    /* bias_active */ {_bool(f._bias_active)},\n"
+        f"    /* max_gyro2 */ {_double(filter_stream._MAX_GYRO2)},\n"
+        f"    /* max_acc2 */ {_double(filter_stream._MAX_ACC2)},\n"
+        f"    /* max_speed2 */ {_double(filter_stream._MAX_SPEED2)},\n"
+        f"    /* max_innov2 */ {_double(filter_stream._MAX_INNOV2)},\n"
         f"    /* flag_gate */ {_bool(stream._phi < 1.0)},\n"
         f"    /* flag_fraction */ {_double(stream._phi)}}};\n"
         "using DetectorBase = EstimatorDetector;"

@@ -38,6 +38,26 @@ appear, in closed form (no LAPACK: see ``jaxslip.model.kinematics.solve3``).
 With σ_bias = 0 and a zero bias prior (``init_state``) the bias block stays
 exactly zero: the filter is then the plain 3-state velocity filter.
 
+Recovery (SPEC §11; issue 30: one corrupt sample must not blind the filter for the rest
+of a log). Normal data never meets these bounds, so there the filter is the one above:
+
+* an IMU sample is *rejected* where ω̃, f̃ or ĝ is not finite (for ĝ: the sum of its
+  components), ||ω̃|| > ``MAX_GYRO_RADPS`` or ||f̃|| > ``MAX_ACC_MPS2``: its prediction
+  is skipped (v⁻ = v, b_a⁻ = b_a, F = I; only the process noise Q dt is added: time
+  passes) and, since z_i reads ω̃, every leg of that sample is rejected (ω̃ is taken as
+  0 in its z_i);
+* leg i's innovation is *rejected* where its IMU sample is, where y_i is not finite or
+  ||y_i|| > ``MAX_INNOVATION_MPS``, or where d_i is not finite: it gets weight 0, as a
+  gated leg, and is never the restored leg;
+* a *diverged* state (||v|| > ``MAX_BASE_SPEED_MPS``, or v, b_a or P not finite: the
+  sum of b_a's and P's entries not finite) is *reset* at the first sample with a
+  plausible leg odometry (its IMU sample accepted and at least one stance leg with
+  ||z_i|| ≤ ``MAX_BASE_SPEED_MPS``): the state becomes ``init_state`` with
+  v = Σ α_i z_i / Σ α_i over those legs, and that sample is filtered with dt = 0, as a
+  log's first sample is. Until then the diverged state is kept.
+
+``FilterOutput`` says which legs and IMU samples were rejected and where it reset.
+
 References: Bloesch et al., "State Estimation for Legged Robots - Consistent
 Fusion of Leg Kinematics and IMU", RSS 2012 / 2013; ``bloesch/LSE``
 (``FilterFLS::outlierDetection``: threshold 7.82, restoration).
@@ -55,6 +75,10 @@ __all__ = [
     "INIT_BIAS_STD_MPS2",
     "INIT_VEL_STD_MPS",
     "LSE_GATE",
+    "MAX_ACC_MPS2",
+    "MAX_BASE_SPEED_MPS",
+    "MAX_GYRO_RADPS",
+    "MAX_INNOVATION_MPS",
     "FilterInputs",
     "FilterOutput",
     "FilterParams",
@@ -79,6 +103,19 @@ DEFAULT_GATE = 16.0
 INIT_VEL_STD_MPS = 0.1
 #: Prior standard deviation of the accelerometer bias [m/s^2] (``init_state``).
 INIT_BIAS_STD_MPS2 = 0.05
+# Physical bounds of the recovery (module docstring; the one place of the Python filters,
+# exported to C++ by jaxslip.detect.export_cpp). Far outside what a walking robot meets:
+#: ||ω̃|| above which a gyro sample is rejected [rad/s] (MEMS gyros saturate at ~35), as
+#: ``jaxslip.logs.IMU_GYRO_MAX_RADPS``.
+MAX_GYRO_RADPS = 50.0
+#: ||f̃|| above which an accelerometer sample is rejected [m/s^2]: 20 g (standard g), the
+#: log readers' plausibility limit too (``jaxslip.logs.IMU_ACC_MAX_MPS2``).
+MAX_ACC_MPS2 = 20.0 * 9.80665
+#: ||v|| above which the state has diverged [m/s], and the bound of a plausible leg
+#: odometry z_i; HyQ walks below 2 m/s, the fastest shipped robot (Go1) below 5 m/s.
+MAX_BASE_SPEED_MPS = 10.0
+#: ||y_i|| above which an innovation is rejected [m/s]: a plausible z_i and v⁻ differ less.
+MAX_INNOVATION_MPS = 2.0 * MAX_BASE_SPEED_MPS
 
 
 class FilterParams(NamedTuple):
@@ -151,12 +188,19 @@ class FilterOutput(NamedTuple):
         stance foot it is minus the foot's estimated velocity in W, in B.
       mahalanobis: (4,) d_i = y_iᵀ S⁻¹ y_i (every leg, in contact or not).
       weight: (4,) w_i, each leg's weight in the update (0 in swing).
+      rejected: (4,) int32, 1 where leg i's innovation was rejected (not finite, absurd
+        or its IMU sample rejected; module docstring), in contact or not.
+      imu_rejected: () int32, 1 where this IMU sample was rejected (prediction skipped).
+      reset: () int32, 1 where the state had diverged and was re-initialised here.
     """
 
     base_vel_b: jax.Array
     innovation_b: jax.Array
     mahalanobis: jax.Array
     weight: jax.Array
+    rejected: jax.Array
+    imu_rejected: jax.Array
+    reset: jax.Array
 
 
 def default_params(dtype=None) -> FilterParams:
@@ -262,7 +306,10 @@ def init_state(
 
 
 def _weights(d: jax.Array, alpha: jax.Array, params: FilterParams, temperature) -> jax.Array:
-    """Gate weights w_i (4,) of SPEC §11 with LSE's restoration (module docstring)."""
+    """Gate weights w_i (4,) of SPEC §11 with LSE's restoration (module docstring).
+
+    A rejected leg comes with α_i = 0 and d_i = inf (``step``): weight 0, never restored.
+    """
     in_contact = alpha > 0
     if temperature is None:
         passed = (d < params.gate).astype(d.dtype)
@@ -309,36 +356,62 @@ def step(
     p = FilterParams(*(jnp.asarray(x, dtype) for x in params))
     u = FilterInputs(*(jnp.asarray(x, dtype) for x in inputs))
     eye = jnp.eye(3, dtype=dtype)
-    dt, omega = u.dt, u.imu_gyro_b
+
+    # recovery (module docstring): reject the IMU sample, reset a diverged state
+    imu_ok = (
+        (jnp.sum(u.imu_gyro_b * u.imu_gyro_b) <= MAX_GYRO_RADPS**2)
+        & (jnp.sum(u.imu_acc_b * u.imu_acc_b) <= MAX_ACC_MPS2**2)
+        & jnp.isfinite(jnp.sum(u.gravity_b))
+    )  # a NaN compares False; the squared norms of ±inf are inf
+    omega = jnp.where(imu_ok, u.imu_gyro_b, 0.0)
+    acc_b = jnp.where(imu_ok, u.imu_acc_b, 0.0)
+    gravity_b = jnp.where(imu_ok, u.gravity_b, 0.0)
+    z = leg_velocities_b(u.foot_pos_b, u.foot_vel_b, omega)
+    odo_leg = imu_ok & (u.contact > 0) & (jnp.sum(z * z, axis=-1) <= MAX_BASE_SPEED_MPS**2)
+    odo_alpha = jnp.where(odo_leg, u.contact, 0.0)
+    odo_total = jnp.sum(odo_alpha)
+    odo_z = jnp.where(odo_leg[:, None], z, 0.0)
+    vel_odo = jnp.sum(odo_alpha[:, None] * odo_z, axis=0) / jnp.where(odo_total > 0, odo_total, 1.0)
+    diverged = ~(
+        (jnp.sum(state.vel_b * state.vel_b) <= MAX_BASE_SPEED_MPS**2)
+        & jnp.isfinite(jnp.sum(state.cov) + jnp.sum(state.bias_acc_b))
+    )  # a sum is finite where its terms are (or it overflows: a diverged state anyway)
+    reset = diverged & jnp.any(odo_leg)
+    fresh = init_state(p, vel_b=vel_odo, dtype=dtype)
+    state = jax.tree.map(lambda a, b: jnp.where(reset, a, b), fresh, state)
+    dt_noise = jnp.where(reset, 0.0, u.dt)  # Q dt: time passes, except at a reset
+    dt = jnp.where(imu_ok, dt_noise, 0.0)  # the prediction's dt: 0 where skipped
+
     v, b = state.vel_b, state.bias_acc_b
     cov_vv, cov_vb, cov_bb = state.cov[:3, :3], state.cov[:3, 3:], state.cov[3:, 3:]
 
     # predict (SPEC §11)
-    g_b = GRAVITY_MPS2 * u.gravity_b
-    v_pred = v + dt * (u.imu_acc_b - b - _cross(omega, v) + g_b)
+    g_b = GRAVITY_MPS2 * gravity_b
+    v_pred = v + dt * (acc_b - b - _cross(omega, v) + g_b)
     f = eye - dt * _skew(omega)
     f_vb = _mm(f, cov_vb)
     cov_vv = (
         _mm(_mm(f, cov_vv), f.T)
         - dt * (f_vb + f_vb.T)
         + (dt * dt) * cov_bb
-        + (p.sigma_acc**2 * dt) * eye
+        + (p.sigma_acc**2 * dt_noise) * eye
     )
     cov_vv = _sym(cov_vv)
     cov_vb = f_vb - dt * cov_bb
-    cov_bb = cov_bb + (p.sigma_bias**2 * dt) * eye
+    cov_bb = cov_bb + (p.sigma_bias**2 * dt_noise) * eye
 
     # innovations and Mahalanobis distances, all legs share S = P_vv + R
     r = p.sigma_leg**2
-    z = leg_velocities_b(u.foot_pos_b, u.foot_vel_b, omega)
     y = z - v_pred
     s_inv = _inv_sym3(cov_vv + r * eye)
     d = jnp.sum(y * _mv(s_inv, y), axis=-1)
+    usable = imu_ok & (jnp.sum(y * y, axis=-1) <= MAX_INNOVATION_MPS**2) & jnp.isfinite(d)
 
     # gated update in information form (one fused measurement)
-    w = _weights(d, u.contact, p, temperature)
+    alpha = jnp.where(usable, u.contact, 0.0)
+    w = _weights(jnp.where(usable, d, jnp.inf), alpha, p, temperature)
     w_sum = jnp.sum(w)
-    s = jnp.sum(w[:, None] * y, axis=0)
+    s = jnp.sum(w[:, None] * jnp.where(usable[:, None], y, 0.0), axis=0)
     a = _inv_sym3(w_sum * cov_vv + r * eye)
     k_v = _mm(cov_vv, a)  # P_vv A
     k_b = _mm(cov_vb.T, a)  # P_bv A
@@ -354,7 +427,16 @@ def step(
         ],
         axis=0,
     )
-    out = FilterOutput(base_vel_b=new_v, innovation_b=y, mahalanobis=d, weight=w)
+    flag = lambda x: jnp.asarray(x, jnp.int32)  # noqa: E731
+    out = FilterOutput(
+        base_vel_b=new_v,
+        innovation_b=y,
+        mahalanobis=d,
+        weight=w,
+        rejected=flag(~usable),
+        imu_rejected=flag(~imu_ok),
+        reset=flag(reset),
+    )
     return FilterState(vel_b=new_v, bias_acc_b=new_b, cov=cov), out
 
 

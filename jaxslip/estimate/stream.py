@@ -6,6 +6,13 @@ JAX dispatch), so one sample costs microseconds. ``tests/test_estimate.py``
 checks it against the float64 ``run`` to 1e-12. When the bias is not
 estimated (σ_bias = 0 and a zero bias covariance, as ``init_state`` makes
 it), the bias terms are skipped: they are exact zeros in the definition too.
+
+The recovery of ``jaxslip.estimate._filter`` (issue 30: IMU samples and innovations
+rejected, a diverged state reset from leg odometry) is mirrored with the same bounds
+(``MAX_*`` there), as the definition does: "b_a and P finite" as a finite sum of their
+entries (here of P's stored triangles, and without P_vb, P_bb where those are exact zeros:
+the sums differ only where they overflow, a diverged state anyway), "ĝ finite" as a
+finite sum of its components.
 """
 
 import math
@@ -16,12 +23,22 @@ from jaxslip.estimate._filter import (
     GRAVITY_MPS2,
     INIT_BIAS_STD_MPS2,
     INIT_VEL_STD_MPS,
+    MAX_ACC_MPS2,
+    MAX_BASE_SPEED_MPS,
+    MAX_GYRO_RADPS,
+    MAX_INNOVATION_MPS,
     FilterOutput,
     FilterParams,
     FilterState,
 )
 
 __all__ = ["StreamingFilter"]
+
+_MAX_GYRO2 = MAX_GYRO_RADPS**2  # squared bounds, compared with squared norms
+_MAX_ACC2 = MAX_ACC_MPS2**2
+_MAX_SPEED2 = MAX_BASE_SPEED_MPS**2
+_MAX_INNOV2 = MAX_INNOVATION_MPS**2
+_isfinite = math.isfinite
 
 
 def _seq(x):
@@ -66,8 +83,15 @@ class StreamingFilter:
         self._r = p.sigma_leg**2
         self._gate = p.gate
         self._rho = p.restore_weight
+        bias_var = bias_std_mps2**2 if p.sigma_bias > 0 else 0.0
+        # a reset's covariance (init_state's), P_vv, P_vb, P_bb as stored below
+        vel_var = vel_std_mps**2
+        self._reset_cov = (
+            [vel_var, 0.0, 0.0, vel_var, 0.0, vel_var],
+            [0.0] * 9,
+            [bias_var, 0.0, 0.0, bias_var, 0.0, bias_var],
+        )
         if state is None:
-            bias_var = bias_std_mps2**2 if p.sigma_bias > 0 else 0.0
             cov = np.diag([vel_std_mps**2] * 3 + [bias_var] * 3)
             state = FilterState(np.zeros(3), np.zeros(3), cov)
         self.set_state(state)
@@ -110,25 +134,64 @@ class StreamingFilter:
 
         Returns:
           FilterOutput of Python floats: base_vel_b (3-tuple), innovation_b
-          (4 3-tuples), mahalanobis (4-tuple), weight (4-tuple).
+          (4 3-tuples), mahalanobis (4-tuple), weight (4-tuple); and ints: rejected
+          (4-tuple of 0/1), imu_rejected and reset (0/1).
         """
         dt = float(dt)
         wx, wy, wz = _seq(gyro_b)
         fx, fy, fz = _seq(acc_b)
         gx, gy, gz = _seq(gravity_b)
         a0, a1, a2, a3 = _seq(contact)
+
+        # recovery: an IMU sample out of bounds or not finite is rejected (a NaN compares
+        # False), its prediction skipped; z_i then reads ω = 0
+        imu_ok = (
+            wx * wx + wy * wy + wz * wz <= _MAX_GYRO2
+            and fx * fx + fy * fy + fz * fz <= _MAX_ACC2
+            and _isfinite(gx + gy + gz)
+        )
+        if not imu_ok:
+            wx = wy = wz = fx = fy = fz = gx = gy = gz = 0.0
+        pos, vel = _legs(foot_pos_b), _legs(foot_vel_b)
+        # a diverged state is reset from this sample's leg odometry, if plausible
         vx, vy, vz = self._v
-        bias = self._bias_active
         bx, by, bz = self._b
+        bias = self._bias_active
+        total = sum(self._pvv) + bx + by + bz
+        if bias:  # else P_vb, P_bb are exact zeros
+            total += sum(self._pvb) + sum(self._pbb)
+        reset = 0
+        dtn = dt  # the process noise's dt: time passes, except at a reset
+        if not (vx * vx + vy * vy + vz * vz <= _MAX_SPEED2 and _isfinite(total)) and imu_ok:
+            n = ox = oy = oz = 0.0
+            for a, (px, py, pz), (qx, qy, qz) in zip((a0, a1, a2, a3), pos, vel, strict=True):
+                # z_i = −(ẋ_f + ω × x_f), as the innovations below
+                zx = -(qx + (wy * pz - wz * py))
+                zy = -(qy + (wz * px - wx * pz))
+                zz = -(qz + (wx * py - wy * px))
+                if a > 0.0 and zx * zx + zy * zy + zz * zz <= _MAX_SPEED2:
+                    n += a
+                    ox += a * zx
+                    oy += a * zy
+                    oz += a * zz
+            if n > 0.0:
+                reset = 1
+                vx, vy, vz = ox / n, oy / n, oz / n
+                bx = by = bz = 0.0
+                self._b = [0.0, 0.0, 0.0]
+                pvv, pvb, pbb = self._reset_cov
+                self._pvv, self._pvb, self._pbb = list(pvv), list(pvb), list(pbb)
+                dtn = 0.0
+        dtp = dtn if imu_ok else 0.0  # the prediction's dt: 0 where skipped
 
         # predict: v⁻ = v + dt (f − b − ω × v + g^b)
         g = GRAVITY_MPS2
-        vx_ = vx + dt * (((fx - bx) - (wy * vz - wz * vy)) + g * gx)
-        vy_ = vy + dt * (((fy - by) - (wz * vx - wx * vz)) + g * gy)
-        vz_ = vz + dt * (((fz - bz) - (wx * vy - wy * vx)) + g * gz)
+        vx_ = vx + dtp * (((fx - bx) - (wy * vz - wz * vy)) + g * gx)
+        vy_ = vy + dtp * (((fy - by) - (wz * vx - wx * vz)) + g * gy)
+        vz_ = vz + dtp * (((fz - bz) - (wx * vy - wy * vx)) + g * gz)
 
         # P_vv⁻ = F P_vv Fᵀ (+ bias terms) + σ_acc² dt I, F = I − dt [ω]×
-        e0, e1, e2 = dt * wx, dt * wy, dt * wz
+        e0, e1, e2 = dtp * wx, dtp * wy, dtp * wz
         a00, a01, a02, a11, a12, a22 = self._pvv
         x00 = a00 + e2 * a01 - e1 * a02
         x01 = a01 + e2 * a11 - e1 * a12
@@ -139,7 +202,7 @@ class StreamingFilter:
         x20 = e1 * a00 - e0 * a01 + a02
         x21 = e1 * a01 - e0 * a11 + a12
         x22 = e1 * a02 - e0 * a12 + a22
-        q = self._q_acc * dt
+        q = self._q_acc * dtn
         p00 = x00 + e2 * x01 - e1 * x02 + q
         p01 = -e2 * x00 + x01 + e0 * x02
         p02 = e1 * x00 - e0 * x01 + x02
@@ -159,17 +222,17 @@ class StreamingFilter:
             y20 = e1 * c00 - e0 * c10 + c20
             y21 = e1 * c01 - e0 * c11 + c21
             y22 = e1 * c02 - e0 * c12 + c22
-            dt2 = dt * dt
-            p00 += -dt * (y00 + y00) + dt2 * h00
-            p01 += -dt * (y01 + y10) + dt2 * h01
-            p02 += -dt * (y02 + y20) + dt2 * h02
-            p11 += -dt * (y11 + y11) + dt2 * h11
-            p12 += -dt * (y12 + y21) + dt2 * h12
-            p22 += -dt * (y22 + y22) + dt2 * h22
-            c00, c01, c02 = y00 - dt * h00, y01 - dt * h01, y02 - dt * h02
-            c10, c11, c12 = y10 - dt * h01, y11 - dt * h11, y12 - dt * h12
-            c20, c21, c22 = y20 - dt * h02, y21 - dt * h12, y22 - dt * h22
-            qb = self._q_bias * dt
+            dt2 = dtp * dtp
+            p00 += -dtp * (y00 + y00) + dt2 * h00
+            p01 += -dtp * (y01 + y10) + dt2 * h01
+            p02 += -dtp * (y02 + y20) + dt2 * h02
+            p11 += -dtp * (y11 + y11) + dt2 * h11
+            p12 += -dtp * (y12 + y21) + dt2 * h12
+            p22 += -dtp * (y22 + y22) + dt2 * h22
+            c00, c01, c02 = y00 - dtp * h00, y01 - dtp * h01, y02 - dtp * h02
+            c10, c11, c12 = y10 - dtp * h01, y11 - dtp * h11, y12 - dtp * h12
+            c20, c21, c22 = y20 - dtp * h02, y21 - dtp * h12, y22 - dtp * h22
+            qb = self._q_bias * dtn
             h00 += qb
             h11 += qb
             h22 += qb
@@ -186,7 +249,7 @@ class StreamingFilter:
         inv_det = 1.0 / (s00 * i00 + p01 * i01 + p02 * i02)
         innov = []
         dist = []
-        for (px, py, pz), (qx, qy, qz) in zip(_legs(foot_pos_b), _legs(foot_vel_b), strict=True):
+        for (px, py, pz), (qx, qy, qz) in zip(pos, vel, strict=True):
             ux = -(qx + (wy * pz - wz * py)) - vx_
             uy = -(qy + (wz * px - wx * pz)) - vy_
             uz = -(qz + (wx * py - wy * px)) - vz_
@@ -200,18 +263,30 @@ class StreamingFilter:
                 * inv_det
             )
         d0, d1, d2, d3 = dist
+        (u0x, u0y, u0z), (u1x, u1y, u1z), (u2x, u2y, u2z), (u3x, u3y, u3z) = innov
+        # recovery: an innovation not finite or absurd (or of a rejected IMU sample) is
+        # rejected: weight 0, never restored, (0, 0, 0) in the update's sum
+        if imu_ok:
+            m = _MAX_INNOV2
+            r0 = 0 if u0x * u0x + u0y * u0y + u0z * u0z <= m and _isfinite(d0) else 1
+            r1 = 0 if u1x * u1x + u1y * u1y + u1z * u1z <= m and _isfinite(d1) else 1
+            r2 = 0 if u2x * u2x + u2y * u2y + u2z * u2z <= m and _isfinite(d2) else 1
+            r3 = 0 if u3x * u3x + u3y * u3y + u3z * u3z <= m and _isfinite(d3) else 1
+        else:
+            r0 = r1 = r2 = r3 = 1
+        rejected = (r0, r1, r2, r3)
 
         # hard gate with LSE's restoration of the most consistent stance leg
         gate = self._gate
-        w0 = a0 if (d0 < gate and a0 > 0.0) else 0.0
-        w1 = a1 if (d1 < gate and a1 > 0.0) else 0.0
-        w2 = a2 if (d2 < gate and a2 > 0.0) else 0.0
-        w3 = a3 if (d3 < gate and a3 > 0.0) else 0.0
+        w0 = a0 if (d0 < gate and a0 > 0.0 and not r0) else 0.0
+        w1 = a1 if (d1 < gate and a1 > 0.0 and not r1) else 0.0
+        w2 = a2 if (d2 < gate and a2 > 0.0 and not r2) else 0.0
+        w3 = a3 if (d3 < gate and a3 > 0.0 and not r3) else 0.0
         none = (1.0 - w0) * (1.0 - w1) * (1.0 - w2) * (1.0 - w3)
         if none != 0.0 and self._rho != 0.0:
             best, d_best = -1, math.inf
             for i, (a, d) in enumerate(((a0, d0), (a1, d1), (a2, d2), (a3, d3))):
-                if a > 0.0 and d < d_best:
+                if a > 0.0 and not rejected[i] and d < d_best:
                     best, d_best = i, d
             if best >= 0:
                 extra = self._rho * none
@@ -233,7 +308,14 @@ class StreamingFilter:
             b01 = b02 = b12 = 0.0
             sx = sy = sz = 0.0
         else:
-            (u0x, u0y, u0z), (u1x, u1y, u1z), (u2x, u2y, u2z), (u3x, u3y, u3z) = innov
+            if r0:
+                u0x = u0y = u0z = 0.0
+            if r1:
+                u1x = u1y = u1z = 0.0
+            if r2:
+                u2x = u2y = u2z = 0.0
+            if r3:
+                u3x = u3y = u3z = 0.0
             sx = w0 * u0x + w1 * u1x + w2 * u2x + w3 * u3x
             sy = w0 * u0y + w1 * u1y + w2 * u2y + w3 * u3y
             sz = w0 * u0z + w1 * u1z + w2 * u2z + w3 * u3z
@@ -320,4 +402,7 @@ class StreamingFilter:
             innovation_b=tuple(innov),
             mahalanobis=tuple(dist),
             weight=(w0, w1, w2, w3),
+            rejected=rejected,
+            imu_rejected=0 if imu_ok else 1,
+            reset=reset,
         )

@@ -25,9 +25,10 @@
 // jaxslip's reader, the estimator's foot-level (joint-level) input needs no desired
 // columns. Writes FLAGS.csv: the header slip_LF,slip_RF,slip_LH,slip_RH and one row of 0/1
 // per sample (with --signals also the contact used, ||F|| of the contact estimate [N] (the
-// dynamic estimate: its flag gate's normal force, 0 where the foot is high) and
-// the detector's filtered signals, %.17g). FLAGS.csv is written to a temporary file and
-// renamed, so a failed run leaves no partial output.
+// dynamic estimate: its flag gate's normal force, 0 where the foot is high), the
+// detector's filtered signals, %.17g, and for the estimator its filter's recovery, 0/1:
+// filter_reset, filter_imu_rejected, filter_rejected_LEG). FLAGS.csv is written to a
+// temporary file and renamed, so a failed run leaves no partial output.
 //
 // A malformed log (missing column, a cell that is not a number, NaN or inf, a row with the
 // wrong number of cells, t not strictly increasing, contact not 0/1, fewer than 2 samples)
@@ -527,6 +528,21 @@ inline std::vector<std::pair<std::string, const std::array<double, 4>*>> signals
   return {{"slip_speed", &d.slip_speed()}};
 }
 
+/// The estimator filter's recovery columns (--signals): where it reset, rejected the IMU
+/// sample, rejected each leg's innovation (jaxslip.estimate._filter, issue 30).
+inline std::string recovery_header(const jaxslip::ThesisDetector&) { return ""; }
+inline std::string recovery_header(const jaxslip::EstimatorDetector&) {
+  std::string text = ",filter_reset,filter_imu_rejected";
+  for (const char* leg : jaxslip::kLegNames) text += std::string(",filter_rejected_") + leg;
+  return text;
+}
+inline void recovery_row(const jaxslip::ThesisDetector&, std::string&) {}
+inline void recovery_row(const jaxslip::EstimatorDetector& d, std::string& text) {
+  text += d.filter_reset() ? ",1" : ",0";
+  text += d.filter_imu_rejected() ? ",1" : ",0";
+  for (int i = 0; i < jaxslip::kNumLegs; ++i) text += d.filter_rejected()[i] ? ",1" : ",0";
+}
+
 /// Runs the exported detector over the log at in_path and writes out_path (see the top).
 inline void run(const std::string& in_path, const std::string& out_path, bool with_signals) {
   namespace fs = std::filesystem;
@@ -543,6 +559,7 @@ inline void run(const std::string& in_path, const std::string& out_path, bool wi
     for (const char* leg : jaxslip::kLegNames) text += std::string(",grf_norm_") + leg;
     for (const auto& [name, values] : sig)
       for (const char* leg : jaxslip::kLegNames) text += "," + name + "_" + leg;
+    text += recovery_header(detector);
   }
   text += "\n";
   long counts[jaxslip::kNumLegs] = {0, 0, 0, 0};
@@ -567,6 +584,7 @@ inline void run(const std::string& in_path, const std::string& out_path, bool wi
           std::snprintf(buf, sizeof buf, ",%.17g", (*entry.second)[i]);
           text += buf;
         }
+      recovery_row(detector, text);
     }
     text += "\n";
   }
