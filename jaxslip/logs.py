@@ -277,10 +277,13 @@ def _sample(key: str, index) -> str:
 
 
 def _directions(arr: np.ndarray, source: str, key: str) -> np.ndarray:
-    """Unit vectors of the rows of ``arr`` (scaled first: a row of 1e308 has a norm too)."""
-    scale = np.max(np.abs(arr), axis=-1, keepdims=True)
-    if not np.all(scale > 0):
+    """Unit vectors of the rows of ``arr`` (rows whose norm overflows are scaled first)."""
+    norm = np.linalg.norm(arr, axis=-1, keepdims=True)
+    if not np.all(np.any(arr != 0, axis=-1)):
         _fail(source, key, "must be non-zero vectors")
+    if np.all(np.isfinite(norm) & (norm > 0)):
+        return arr / norm  # the C++ driver's arithmetic (parity to the bit)
+    scale = np.max(np.abs(arr), axis=-1, keepdims=True)
     scaled = arr / scale
     return scaled / np.linalg.norm(scaled, axis=-1, keepdims=True)
 
