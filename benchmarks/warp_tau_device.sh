@@ -1,16 +1,18 @@
 #!/bin/bash
 # Issue 31 item 0 on the GPU: is the recorded joint torque of a Warp rollout MJX's now
 # (simulate.delivered_torque), and does a thesis tune on a Warp dataset see stance again?
-# Three device calls, from the repo root (the warp-lang wheel, 149 MB, is carried in three
-# parts: .wp1..3 = bytes [0, 28e6), [28e6, 88e6), [88e6, end) of
+# Four device calls, from the repo root (a call carries at most 64 MiB with the ~12 MB working
+# tree, so the warp-lang wheel, 149 MB, goes in four parts: .wp1..4 = bytes [0, 18e6),
+# [18e6, 62.5e6), [62.5e6, 107e6), [107e6, end) of
 # warp_lang-1.19.0-py3-none-manylinux_2_28_x86_64.whl; .whl: mujoco-3.17.0 (cp312),
 # mujoco_mjx-3.17.0, trimesh-5.2.5):
 #
 #   run(carry=[".whl", ".wp1"], command="bash benchmarks/warp_tau_device.sh 1")
 #   run(carry=[".wp2"], command="bash benchmarks/warp_tau_device.sh 2")
-#   run(carry=[".wp3"], command="bash benchmarks/warp_tau_device.sh 3", timeout_s=600)
+#   run(carry=[".wp3"], command="bash benchmarks/warp_tau_device.sh 3")
+#   run(carry=[".wp4"], command="bash benchmarks/warp_tau_device.sh 4", timeout_s=600)
 #
-# Stage 3: N (1024) rollouts x S (2) s of `random`, seed 7, with MJX and with Warp;
+# Stage 4: N (1024) rollouts x S (2) s of `random`, seed 7, with MJX and with Warp;
 # benchmarks/warp_tau.py compares them key by key ($OUT/warp_tau.json); then a thesis
 # `tune --data` on each (60 steps), whose validation F1 and config come back.
 set -o pipefail
@@ -28,10 +30,11 @@ case $stage in
   python3 -c "import jax, mujoco; print('ok', mujoco.__version__, jax.__version__, jax.devices())" || exit 4
   mkdir -p /tmp/parts && cp .wp1/* /tmp/parts/ && ls -la /tmp/parts
   ;;
-2) [ -d /tmp/site/mujoco ] || { echo "FRESH MACHINE"; exit 5; }; cp .wp2/* /tmp/parts/ && ls -la /tmp/parts ;;
-3)
+2|3) [ -d /tmp/site/mujoco ] || { echo "FRESH MACHINE"; exit 5; }
+  cp .wp$stage/* /tmp/parts/ && ls -la /tmp/parts ;;
+4)
   [ -d /tmp/site/mujoco ] || { echo "FRESH MACHINE"; exit 5; }
-  cp .wp3/* /tmp/parts/ || exit 6
+  cp .wp4/* /tmp/parts/ || exit 6
   cat /tmp/parts/part_* > $WHEEL && echo "$SHA  $WHEEL" | sha256sum -c || exit 6
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
     --target /tmp/site $WHEEL || exit 7
