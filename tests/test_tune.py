@@ -6,7 +6,7 @@ import optax
 import pytest
 from _tune_data import write_dataset
 
-from jaxslip import cli
+from jaxslip import cli, data
 from jaxslip.detect import core, runtime, thesis
 from jaxslip.errors import InputError
 from jaxslip.tune import dataset, evaluate, loss, pipeline, tuner
@@ -316,10 +316,9 @@ def test_export_round_trips_through_runtime(synth, tmp_path):
     p = core.make_params(DET, margin_m=0.2, eps_v_percentile=92.0, eps_p=0.003,
                          lowpass_cutoff_hz=30.0)  # fmt: skip
     p = tuner.calibrate_float64(DET, p, train)
-    cfg = tuner.to_config(DET, p, 50.0, {"seed": 1, "metric": float("nan")} | {"ok": 1})
     path = tmp_path / "tuned.json"
-    with pytest.raises(ValueError):  # NaN is not JSON: provenance must be sanitised
-        runtime.save_config(cfg, path)
+    with pytest.raises(ValueError, match="provenance.metric"):  # NaN is not JSON: sanitise
+        tuner.to_config(DET, p, 50.0, {"seed": 1, "metric": float("nan")} | {"ok": 1})
     cfg = tuner.to_config(DET, p, 50.0, pipeline._sanitize({"metric": float("nan")}))
     runtime.save_config(cfg, path)
     back = runtime.load_config(path)
@@ -525,6 +524,17 @@ def test_report_grid_search_finds_best_point(synth):
     assert gs["val_f1"][gs["best"]] == pytest.approx(ref, abs=1e-6)
 
 
+def _rewrite_chunk(folder, arrays):
+    """Replaces chunk 0 with ``arrays`` and records it in the manifest (a dataset written so:
+    its checksums match, as they would for a simulator that wrote it)."""
+    np.savez(folder / "chunk_00000.npz", **arrays)
+    manifest = json.loads((folder / "manifest.json").read_text())
+    entry = data._chunk_entry(folder, 0)
+    manifest["keys"] = entry.pop("keys")
+    manifest["chunks"][0] = {**manifest["chunks"][0], **entry}
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+
+
 def test_cli_tune_bad_input_exits_2(tmp_path, capsys):
     assert (
         cli.main(["tune", "--data", str(tmp_path / "nope"), "--out", str(tmp_path / "t.json")]) == 2
@@ -536,7 +546,7 @@ def test_cli_tune_bad_input_exits_2(tmp_path, capsys):
     chunk = bad / "chunk_00000.npz"
     arrays = dict(np.load(chunk))
     del arrays["slip_label"]
-    np.savez(chunk, **arrays)
+    _rewrite_chunk(bad, arrays)
     rc = cli.main(
         ["tune", "--data", str(bad), "--out", str(tmp_path / "t.json"), "--contact", "true"]
     )
@@ -547,7 +557,7 @@ def test_cli_tune_bad_input_exits_2(tmp_path, capsys):
     write_dataset(nan, seed=0, rollouts=2, samples=200)
     arrays = dict(np.load(nan / "chunk_00000.npz"))
     arrays["foot_vel_b"][0, 5, 0, 0] = np.nan
-    np.savez(nan / "chunk_00000.npz", **arrays)
+    _rewrite_chunk(nan, arrays)
     with pytest.raises(InputError, match="foot_vel_b"):
         dataset.load(nan, DET.inputs, "true")
     # a detector the dataset has no inputs for names the missing array
@@ -555,7 +565,7 @@ def test_cli_tune_bad_input_exits_2(tmp_path, capsys):
     write_dataset(imu, seed=0, rollouts=2, samples=200)
     arrays = dict(np.load(imu / "chunk_00000.npz"))
     del arrays["imu_gyro_b"]
-    np.savez(imu / "chunk_00000.npz", **arrays)
+    _rewrite_chunk(imu, arrays)
     rc = cli.main(["tune", "--data", str(imu), "--out", str(tmp_path / "e.json"), "--contact",
                    "true", "--detector", "estimator"])  # fmt: skip
     err = capsys.readouterr().err
