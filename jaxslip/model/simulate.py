@@ -455,7 +455,7 @@ def record(
     Returns:
       (record, ok): ok () bool is False once the robot fell (trunk below
       the robot's ``fall_height_m`` or roll/pitch beyond its ``fall_angle_rad``) or diverged
-      (non-finite trunk position or joint reading).
+      (any non-finite record: trunk, joints, torques, IMU, labels' inputs).
     """
     base_pos, quat = raw.qpos[:3], raw.qpos[3:7]
     base_vel, angvel_b = raw.qvel[:3], raw.qvel[3:6]
@@ -506,11 +506,8 @@ def record(
         base_quat_w=quat,
         base_vel_w=base_vel,
     )
-    ok = (
-        _upright(robot, quat, base_pos[2])
-        & jnp.all(jnp.isfinite(base_pos))
-        & jnp.all(jnp.isfinite(meas.q))
-    )
+    finite = [jnp.all(jnp.isfinite(x)) for x in rec if jnp.issubdtype(x.dtype, jnp.floating)]
+    ok = _upright(robot, quat, base_pos[2]) & functools.reduce(jnp.logical_and, finite)
     return rec, ok
 
 
