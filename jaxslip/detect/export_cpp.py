@@ -158,7 +158,12 @@ def _robot_model(chain, gravity_mps2: float, f_min_n: float, contact_params=None
 
 
 def _thesis_params(stream) -> str:
-    """``kParams`` of the thesis detector from its Python stepper (``thesis.Stream``)."""
+    """``kParams`` of the thesis detector from its Python stepper (``thesis.Stream``).
+
+    With the low-pass's recovery bound ``thesis.MAX_SIGNAL`` (issue 30).
+    """
+    from jaxslip.detect import thesis  # the bound, one place
+
     lowpass = stream._rc is not None
     return (
         "inline constexpr ThesisParams kParams = {\n"
@@ -166,7 +171,8 @@ def _thesis_params(stream) -> str:
         f"    /* eps_v */ {_array(stream._eps_v)},\n"
         f"    /* eps_p */ {_double(stream._eps_p)},\n"
         f"    /* lowpass */ {_bool(lowpass)},\n"
-        f"    /* lowpass_rc_s */ {_double(stream._rc if lowpass else 0.0)}}};\n"
+        f"    /* lowpass_rc_s */ {_double(stream._rc if lowpass else 0.0)},\n"
+        f"    /* max_signal */ {_double(thesis.MAX_SIGNAL)}}};\n"
         "using DetectorBase = ThesisDetector;"
     )
 

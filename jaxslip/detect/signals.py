@@ -117,6 +117,11 @@ def filter_recurrence(
         composition of affine maps, see ``_combine``: O(log T) depth,
         parallel over time; equal to the sequential result up to rounding).
 
+    Gains of exactly 1 and 0 are exact in both methods: a_k = 1 gives y_k = x_k
+    (no filter), a_k = 0 (with x_k finite) y_k = y_{k−1} (a hold). In the
+    associative form c stays in {0, 1} and b = x_k or 0 for such gains, so
+    every composition is exact there.
+
     Returns:
       (T, ...) y, dtype of x.
     """
@@ -124,7 +129,7 @@ def filter_recurrence(
 
         def step(y, inputs):
             x_k, a_k = inputs
-            y = lowpass_update(y, x_k, a_k)
+            y = jnp.where(a_k == 1, x_k, lowpass_update(y, x_k, a_k))
             return y, y
 
         _, y = lax.scan(step, y_prev, (x, jnp.broadcast_to(a, x.shape)))
@@ -145,12 +150,27 @@ class LowpassCarry(NamedTuple):
     t: jax.Array  # () its time stamp [s]
 
 
-def lowpass(x: jax.Array, t: jax.Array, cutoff_hz: jax.Array, *, method: str = "auto") -> jax.Array:
+def lowpass(
+    x: jax.Array,
+    t: jax.Array,
+    cutoff_hz: jax.Array,
+    *,
+    method: str = "auto",
+    max_abs: jax.Array | float = jnp.inf,
+) -> jax.Array:
     """First-order low-pass filter over the leading (time) axis (SPEC §10).
 
     Exactly SPEC §10: y_0 = x_0, y_k = y_{k−1} + a_k (x_k − y_{k−1}),
     a_k = dt_k / (RC + dt_k), RC = 1 / (2π f_c), dt_k = t_k − t_{k−1}.
     ``cutoff_hz = inf`` is "no filter": y = x exactly.
+
+    Recovery (issue 30): where x_k is not finite or |x_k| > ``max_abs``, the
+    output holds, y_k = y_{k−1} (y_{−1} = 0 at the start), so that one corrupt
+    sample cannot poison the state; finite data within the bound is unchanged
+    to the bit. The hold is the identity map a_k = 0 (x_k taken as 0) in both
+    methods, exact in the sequential and the associative form; without a filter
+    it is the last valid x (a forward fill). Gradients on valid data are
+    unchanged; a held x_k gets a zero gradient.
 
     Args:
       x: (T, ...) signal.
@@ -160,11 +180,13 @@ def lowpass(x: jax.Array, t: jax.Array, cutoff_hz: jax.Array, *, method: str = "
         ``"auto"``: ``"scan"`` on CPU, where it measured 3–6× faster than the
         associative form for 60k–600k samples (BENCHMARKS.md), and
         ``"associative"`` on accelerators, where time parallelism pays.
+      max_abs: bound on |x| (broadcastable to x[0]); samples beyond it, or not
+        finite, are held. Default inf: only non-finite samples are held.
 
     Returns:
       (T, ...) filtered signal, dtype of x.
     """
-    return lowpass_resume(x, t, cutoff_hz, None, method=method)[0]
+    return lowpass_resume(x, t, cutoff_hz, None, method=method, max_abs=max_abs)[0]
 
 
 def lowpass_resume(
@@ -174,12 +196,15 @@ def lowpass_resume(
     carry: LowpassCarry | None,
     *,
     method: str = "auto",
+    max_abs: jax.Array | float = jnp.inf,
 ) -> tuple[jax.Array, LowpassCarry]:
     """``lowpass`` that continues a previous call (SPEC §10 filter over chunks of a log).
 
     With ``carry=None`` it is ``lowpass`` (y_0 = x_0); with the carry of the
     previous chunk, a_0 = dt_0 / (RC + dt_0), dt_0 = t_0 − carry.t, and the
-    recurrence starts from carry.y, so chunked calls equal one call.
+    recurrence starts from carry.y, so chunked calls equal one call. Samples
+    that are not finite or beyond ``max_abs`` (broadcastable to x[0]) are held
+    (see ``lowpass``): y_k = y_{k−1}, from carry.y (or 0 at the start).
 
     Returns:
       (y (T, ...), carry after the last sample).
@@ -191,19 +216,26 @@ def lowpass_resume(
     x = jnp.asarray(x)
     t = jnp.asarray(t)
     cutoff_hz = jnp.asarray(cutoff_hz, x.dtype)
+    # issue 30: a sample not finite or beyond the bound is held (identity map a_k = 0, x_k = 0)
+    # one comparison: false for NaN, and for ±inf as the bound is at most the largest float
+    ok = jnp.abs(x) <= jnp.minimum(jnp.asarray(max_abs, x.dtype), jnp.finfo(x.dtype).max)
+    x = jnp.where(ok, x, jnp.zeros((), x.dtype))
     gain = lowpass_gain(time_steps(t).astype(x.dtype), cutoff_hz)
     if carry is None:
-        # a_0 = 0 with y_{-1} = x_0 gives y_0 = x_0 (set exactly below as well).
+        # a_0 = 0 with y_{-1} = x_0 gives y_0 = x_0 (set exactly below as well); a held
+        # x_0 starts from 0, as a fresh streaming stepper does.
         gain0, y_prev = jnp.zeros_like(gain[:1]), x[0]
     else:
         gain0 = lowpass_gain((t[:1] - carry.t).astype(x.dtype), cutoff_hz)
-        y_prev = jnp.asarray(carry.y, x.dtype)
+        y_prev = jnp.broadcast_to(jnp.asarray(carry.y, x.dtype), x.shape[1:])
     gain = jnp.concatenate([gain0, gain])
     gain = gain.reshape(gain.shape + (1,) * (x.ndim - 1))  # (T, 1, ...)
+    gain = jnp.where(ok, gain, jnp.zeros((), x.dtype))  # (T, ...)
     y = filter_recurrence(x, gain, y_prev, method)
     if carry is None:
         y = y.at[0].set(x[0])
-    y = jnp.where(jnp.isinf(cutoff_hz), x, y)
+    # no filter: the gains are exactly 1 (0 where held), and the recurrence gives y = x
+    # exactly, a held sample repeating the last valid x (or y_prev): see filter_recurrence
     return y, LowpassCarry(y[-1], t[-1])
 
 

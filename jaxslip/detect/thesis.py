@@ -27,6 +27,10 @@ from jaxslip.detect import core, signals
 M_MIN = 1e-3  # smallest margin the tuner reaches [m/s]
 F_MIN_HZ = 1.0  # cut-off range of the tuner [Hz]: at 1 kHz, f_c >> 100 Hz is "no filter",
 F_MAX_HZ = 500.0  # and f_c -> 0 freezes the filter
+# Issue 30: a ΔV̄ or ΔP [m] beyond this (or not finite) is a corrupt sample, held by the
+# low-pass (y_k = y_{k−1}) in JAX, Python and C++ alike. ΔV̄ = 1e6 is a velocity error of
+# 3e5 m/s at m = 0.3 (1e3 m/s at the tuner's smallest m), ΔP = 1e6 m a foot 1000 km away.
+MAX_SIGNAL = 1e6
 
 
 class Params(NamedTuple):
@@ -101,8 +105,9 @@ def signals_fn(log: Mapping[str, jax.Array], params: Params, carry=None, tempera
     )  # (T, 4)
     dp = signals.position_deviation(log["foot_pos_des_b"], log["foot_pos_b"])
     y, carry = signals.lowpass_resume(
-        jnp.stack([dv, dp], axis=-1), log["t"], params.lowpass_cutoff_hz, carry
-    )
+        jnp.stack([dv, dp], axis=-1), log["t"], params.lowpass_cutoff_hz, carry,
+        max_abs=MAX_SIGNAL,
+    )  # fmt: skip
     return Signals(log["contact"], y[..., 0], y[..., 1]), carry
 
 
@@ -161,7 +166,8 @@ class Stream:
     Holds the low-pass state of ΔV̄ and ΔP for the four legs; uses the absolute
     ε_v (a stream cannot see its own future percentile). The arithmetic follows
     ``signals_fn`` in the same order, so the flags equal the batch path's (the
-    signals agree to a few ulp: XLA fuses multiply-adds, Python does not).
+    signals agree to a few ulp: XLA fuses multiply-adds, Python does not). An input
+    that is not finite or beyond ``MAX_SIGNAL`` holds that leg's output (issue 30).
     """
 
     __slots__ = ("_m", "_eps_v", "_eps_p", "_rc", "_t", "dv_bar", "dp")
@@ -211,8 +217,14 @@ class Stream:
             qx, qy, qz = pos_d[j], pos_d[j + 1], pos_d[j + 2]
             px, py, pz = pos[j], pos[j + 1], pos[j + 2]
             p = abs(sqrt(qx * qx + qy * qy + qz * qz) - sqrt(px * px + py * py + pz * pz))  # 4.2.6
-            if a is not None:
+            # issue 30: a non-finite or absurd input holds the output (signals.lowpass)
+            if not (math.isfinite(dv) and abs(dv) <= MAX_SIGNAL):
+                dv = dv_bar[i]
+            elif a is not None:
                 dv = signals.lowpass_update(dv_bar[i], dv, a)
+            if not (math.isfinite(p) and abs(p) <= MAX_SIGNAL):
+                p = dp[i]
+            elif a is not None:
                 p = signals.lowpass_update(dp[i], p, a)
             dv_bar[i] = dv
             dp[i] = p
