@@ -32,3 +32,21 @@ compile_cache.enable()  # before this process's first compile (JAX decides once)
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261212)
+
+
+# The longest test files first (measured, CI 2026-12-23): `-n 2 --dist loadfile` hands a
+# worker one file at a time in collection order, so a long file collected last (test_tune,
+# test_walking, ... sort late) leaves the other worker idle at the end. Longest first
+# (LPT) keeps the two busy to the end; the tests themselves do not depend on their order.
+_LONGEST_FIRST = (
+    "test_sharding.py", "test_distributed.py", "test_simulate.py", "test_tune.py",
+    "test_demo.py", "test_walking.py", "test_robots.py", "test_frozen.py", "test_operating.py",
+    "test_estimate.py", "test_robustness.py", "test_randomize.py", "test_dataset_integrity.py",
+    "test_export_cpp.py", "test_signals.py", "test_contact_dynamic.py", "test_physics.py",
+)  # fmt: skip
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_LONGEST_FIRST)}
+    order = {id(item): k for k, item in enumerate(items)}
+    items.sort(key=lambda it: (rank.get(it.path.name, len(rank)), order[id(it)]))

@@ -294,7 +294,7 @@ def test_merge_refuses_a_mismatch_by_name_and_never_overwrites(tmp_path, capsys)
         assert cli.main(["merge", *inputs, "--out", str(tmp_path / "m")]) == 2
         assert message in capsys.readouterr().err
     assert cli.main(["merge", a, c, "--out", a]) == 2  # an input as the output
-    assert "is an input" in capsys.readouterr().err
+    assert "is the input" in capsys.readouterr().err
     (tmp_path / "m").mkdir()
     assert cli.main(["merge", a, c, "--out", str(tmp_path / "m")]) == 2
     assert "exists" in capsys.readouterr().err
