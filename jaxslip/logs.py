@@ -75,6 +75,7 @@ import numpy as np
 
 from jaxslip import rotations, schema
 from jaxslip.errors import InputError
+from jaxslip.estimate import _filter
 from jaxslip.schema import (
     FOOT_FROM_JOINTS,
     FOOT_KEYS,
@@ -112,8 +113,9 @@ DEFAULT_TOPICS = RosTopics()
 #: is refused, naming the field, the first sample and the limit: it is a unit or scale
 #: mistake or a broken sensor, not a robot walking, and would give flags without meaning.
 #: IMU: ||specific force|| [m/s²] and ||angular rate|| [rad/s] (20 g, 50 rad/s).
-IMU_ACC_MAX_MPS2 = 20 * 9.80665
-IMU_GYRO_MAX_RADPS = 50.0
+#: One rule with the estimator's filter, which rejects such samples (``jaxslip.estimate``).
+IMU_ACC_MAX_MPS2 = _filter.MAX_ACC_MPS2
+IMU_GYRO_MAX_RADPS = _filter.MAX_GYRO_RADPS
 #: Joints: positions within this margin of the robot's ranges [rad] (|q| <= 2π where the
 #: robot's ranges are unknown: a config written before 2026-12-24), speeds up to
 #: ``JOINT_SPEED_MAX_RADPS``, torques up to ``TORQUE_LIMIT_FACTOR`` × the motors' limits

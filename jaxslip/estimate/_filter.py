@@ -106,7 +106,7 @@ INIT_BIAS_STD_MPS2 = 0.05
 # Physical bounds of the recovery (module docstring; the one place of the Python filters,
 # exported to C++ by jaxslip.detect.export_cpp). Far outside what a walking robot meets:
 #: ||ω̃|| above which a gyro sample is rejected [rad/s] (MEMS gyros saturate at ~35), as
-#: ``jaxslip.logs.IMU_GYRO_MAX_RADPS``.
+#: the log readers' plausibility limit too (``jaxslip.logs.IMU_GYRO_MAX_RADPS``).
 MAX_GYRO_RADPS = 50.0
 #: ||f̃|| above which an accelerometer sample is rejected [m/s^2]: 20 g (standard g), the
 #: log readers' plausibility limit too (``jaxslip.logs.IMU_ACC_MAX_MPS2``).
