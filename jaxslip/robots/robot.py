@@ -783,14 +783,20 @@ def _check_spec(spec: dict, source: str, folder: pathlib.Path) -> None:
         _check_physics(source, key, value)
 
 
+def _three(entry: dict, key: str, expected: str, source: str, where: str) -> list:
+    """A leg's list of three (``joints``, ``nominal``): there, a list, of length 3."""
+    if key not in entry:
+        raise InputError(source, f"{where}.{key}", f"missing: expected {expected}")
+    value = entry[key]
+    if not (isinstance(value, list) and len(value) == 3):
+        raise _bad(source, f"{where}.{key}", f"a list of {expected}", value)
+    return value
+
+
 def _check_leg(entry: dict, source: str, where: str, named: dict) -> None:
     """Checks a ``[legs.<leg>]`` table; ``named`` collects the names the legs gave so far."""
-    expected = "3 joint names (hip abduction, hip flexion, knee)"
-    if "joints" not in entry:
-        raise InputError(source, f"{where}.joints", f"missing: expected {expected}")
-    joints = entry["joints"]
-    if not (isinstance(joints, list) and len(joints) == 3):
-        raise _bad(source, f"{where}.joints", f"a list of {expected}", joints)
+    joints = _three(entry, "joints", "3 joint names (hip abduction, hip flexion, knee)",
+                    source, where)  # fmt: skip
     for k, j in enumerate(joints):
         _string(source, f"{where}.joints[{k}]", j, "a joint name (string)")
     for key, expected in _LEG_STRINGS.items():
@@ -809,12 +815,8 @@ def _check_leg(entry: dict, source: str, where: str, named: dict) -> None:
         if first != field:
             raise InputError(source, field, f"{_show(name)} is named by {first} already: "
                              "expected a name of its own")  # fmt: skip
-    expected = "3 joint angles [rad], finite numbers with |angle| <= 2 pi"
-    if "nominal" not in entry:
-        raise InputError(source, f"{where}.nominal", f"missing: expected {expected}")
-    nominal = entry["nominal"]
-    if not (isinstance(nominal, list) and len(nominal) == 3):
-        raise _bad(source, f"{where}.nominal", f"a list of {expected}", nominal)
+    nominal = _three(entry, "nominal", "3 joint angles [rad], finite numbers with |angle| "
+                     "<= 2 pi", source, where)  # fmt: skip
     for k, q in enumerate(nominal):
         if not (_is_number(q) and abs(q) <= 2 * math.pi):
             raise _bad(source, f"{where}.nominal[{k}]", "a joint angle [rad], a finite number "
