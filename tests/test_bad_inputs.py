@@ -359,20 +359,17 @@ def test_config_without_robot_on_another_robots_log(work, capsys):
 
 
 # (id, argv with {w}: the work folder, what the line names)
+SIM = ["simulate", "--scenario", "crawl-one", "--out", "{w}/s"]  # the flags below break it
 FLAG_CASES = [
     (
         "shift-rate-above-sim",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--shift", "log_rate_hz=1e9"],
+        [*SIM, "--shift", "log_rate_hz=1e9"],
         "log_rate_hz: 1e+09 Hz is above",
     ),
     (
         "shift-twice",
         [
-            "simulate",
-            "--scenario",
-            "crawl-one",
-            "--out",
-            "{w}/s",
+            *SIM,
             "--shift",
             "mass_scale=1.1",
             "--shift",
@@ -383,11 +380,7 @@ FLAG_CASES = [
     (
         "shift-and-randomize",
         [
-            "simulate",
-            "--scenario",
-            "crawl-one",
-            "--out",
-            "{w}/s",
+            *SIM,
             "--randomize",
             "mass_scale=0.9:1.1",
             "--shift",
@@ -398,11 +391,7 @@ FLAG_CASES = [
     (
         "randomize-twice",
         [
-            "simulate",
-            "--scenario",
-            "crawl-one",
-            "--out",
-            "{w}/s",
+            *SIM,
             "--randomize",
             "mass_scale=0.9:1.1,mass_scale=1:1.2",
         ],
@@ -410,37 +399,33 @@ FLAG_CASES = [
     ),
     (
         "shift-unknown",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--shift", "colour=1"],
+        [*SIM, "--shift", "colour=1"],
         "colour",
     ),
     (
         "shift-negative-scale",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--shift", "mass_scale=-1"],
+        [*SIM, "--shift", "mass_scale=-1"],
         "mass_scale: must be > 0",
     ),
     (
         "shift-no-value",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--shift", "mass_scale"],
+        [*SIM, "--shift", "mass_scale"],
         "expected NAME=VALUE",
     ),
     (
         "shift-not-a-number",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--shift", "mass_scale=big"],
+        [*SIM, "--shift", "mass_scale=big"],
         "--shift",
     ),
     (
         "randomize-unknown-group",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--randomize", "weather"],
+        [*SIM, "--randomize", "weather"],
         "unknown group or factor",
     ),
     (
         "randomize-low-above-high",
         [
-            "simulate",
-            "--scenario",
-            "crawl-one",
-            "--out",
-            "{w}/s",
+            *SIM,
             "--randomize",
             "mass_scale=1.2:1.1",
         ],
@@ -449,11 +434,7 @@ FLAG_CASES = [
     (
         "randomize-timing",
         [
-            "simulate",
-            "--scenario",
-            "crawl-one",
-            "--out",
-            "{w}/s",
+            *SIM,
             "--randomize",
             "log_rate_hz=500:1000",
         ],
@@ -461,17 +442,13 @@ FLAG_CASES = [
     ),
     (
         "coordinator-alone",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--coordinator", "localhost:1"],
+        [*SIM, "--coordinator", "localhost:1"],
         "--",
     ),
     (
         "process-id-too-big",
         [
-            "simulate",
-            "--scenario",
-            "crawl-one",
-            "--out",
-            "{w}/s",
+            *SIM,
             "--coordinator",
             "localhost:1",
             "--num-processes",
@@ -483,12 +460,12 @@ FLAG_CASES = [
     ),
     (
         "devices-too-many",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--devices", "64"],
+        [*SIM, "--devices", "64"],
         "asked for 64 devices",
     ),
     (
         "robot-unknown",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--robot", "spot"],
+        [*SIM, "--robot", "spot"],
         "spot",
     ),
     (
@@ -498,12 +475,12 @@ FLAG_CASES = [
     ),
     (
         "rollouts-zero",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--rollouts", "0"],
+        [*SIM, "--rollouts", "0"],
         "--rollouts",
     ),
     (
         "seconds-nan",
-        ["simulate", "--scenario", "crawl-one", "--out", "{w}/s", "--seconds", "nan"],
+        [*SIM, "--seconds", "nan"],
         "--seconds",
     ),
     ("scenario-unknown", ["simulate", "--scenario", "moon", "--out", "{w}/s"], "--scenario"),
