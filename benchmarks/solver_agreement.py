@@ -51,78 +51,20 @@ def c_model(iters, ls, tol=None):
 
 def foot_normal_forces(model, data):
     """(4,) normal force of each foot's contacts with anything, from mj_contactForce."""
-    foot_ids = [model.geom(g).id for g in robot_of().foot_geoms]
-    out = np.zeros(4)
-    force = np.zeros(6)
-    for i in range(data.ncon):
-        c = data.contact[i]
-        for leg, g in enumerate(foot_ids):
-            if g in (c.geom1, c.geom2) and c.dist <= 0:
-                mujoco.mj_contactForce(model, data, i, force)
-                out[leg] += force[0]
-    return out
+    from jaxslip.model import csim
 
-
-@functools.cache
-def _policy():
-    """The jitted planner + controller + patch friction of one step (as ``simulate.step``)."""
-    from jaxslip.model import controller, gait, kinematics, simulate, terrain
-
-    robot = robot_of()
-    dofs = np.asarray(robot.dof_index)
-
-    @jax.jit
-    def policy(params, ctrl_state, qpos, qvel, bias, contact, t):
-        q, qd = simulate.joints_of(robot, qpos, qvel)
-        truth = controller.RobotState(
-            qpos[:3], qpos[3:7], qvel[:3], qvel[3:6], q, qd, bias[dofs], contact
-        )
-        ref = gait.gait_reference(robot, params.gait, t)
-        ctrl_state, cmd = controller.control(
-            robot, params.ctrl, ctrl_state, truth, ref, params.gait.base_height_m
-        )
-        rot = controller.quat_to_mat(truth.base_quat_w)
-        feet_w = truth.base_pos_w + kinematics.foot_positions(robot, q) @ rot.T
-        return ctrl_state, cmd.tau, terrain.friction_at(params.terrain, feet_w[:, :2])
-
-    return policy
+    return csim.foot_normal_forces(robot_of(), model, data)
 
 
 def closed_loop(params, n_steps, model, on_step):
     """One rollout in C MuJoCo with the JAX planner/controller in the loop.
 
-    ``tests/_csim.closed_loop`` for any robot (joints, dofs and actuators through
-    the robot's maps); ``on_step(k, data, mu)`` is called with the step's inputs
-    set, just before ``mj_step``.
+    ``jaxslip.model.csim.closed_loop`` of the robot; ``on_step(k, data, mu)``
+    is called with the step's inputs set, just before ``mj_step``.
     """
-    from jaxslip.model import controller, simulate
+    from jaxslip.model import csim
 
-    robot = robot_of()
-    data = mujoco.MjData(model)
-    data.qpos[:] = np.asarray(simulate.initial_qpos(robot, params.init_xy_w, params.init_yaw))
-    mujoco.mj_forward(model, data)
-    policy = _policy()
-    foot_ids = [model.geom(g).id for g in robot.foot_geoms]
-    act = list(robot.actuator_index)
-    ctrl_state = controller.init_state(jnp.asarray(robot.q_nominal, jnp.float32))
-    contact = np.ones(4, bool)
-    for k in range(n_steps):
-        ctrl_state, tau, mu = policy(
-            params,
-            ctrl_state,
-            data.qpos.astype(np.float32),
-            data.qvel.astype(np.float32),
-            data.qfrc_bias.astype(np.float32),
-            jnp.asarray(contact),
-            np.float32(k * model.opt.timestep),
-        )
-        mu = np.asarray(mu)
-        model.geom_friction[foot_ids, 0] = mu
-        data.ctrl[:] = 0.0
-        data.ctrl[act] = np.asarray(tau)
-        on_step(k, data, mu)
-        mujoco.mj_step(model, data)
-        contact = foot_normal_forces(model, data) > robot.defaults.label_contact_min_n
+    csim.closed_loop(robot_of(), params, n_steps, model, on_step=on_step)
 
 
 def sample_states(scenario, seconds, every, start_s):

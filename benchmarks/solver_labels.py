@@ -8,7 +8,9 @@ paired bootstrap 95 % interval over rollouts; and the sampling noise of the
 reference's own statistics (bootstrap relative standard error), i.e. what
 another seed would change. A setting passes when every per-gait, per-leg
 ratio is within ``1 ± --tol`` and its valid fraction within ``--valid-pp``
-percentage points of the reference's.
+percentage points of the reference's. The rule and the bootstrap are
+``jaxslip.model.csim``'s (``label_statistics``, ``referee_verdict``,
+``paired_bootstrap``), the ones ``benchmarks/referee.py`` applies against C MuJoCo.
 
     python benchmarks/solver_labels.py study.npz --ref 4:8 --out labels.json
 """
@@ -18,91 +20,59 @@ import json
 
 import numpy as np
 
-LEGS = ("LF", "RF", "LH", "RH")
-
-
-def ratio(cur, ref):
-    """cur / ref per leg; 1 where both are 0, inf where only ref is 0."""
-    cur, ref = np.asarray(cur, float), np.asarray(ref, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = cur / ref
-    return np.where(ref > 0, r, np.where(cur > 0, np.inf, 1.0))
-
-
-def finite_or_none(x):
-    return [None if not np.isfinite(v) else float(v) for v in np.ravel(x)]
+from jaxslip.model import csim
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("study")
     ap.add_argument("--ref", default="4:8")
-    ap.add_argument("--tol", type=float, default=0.10)
-    ap.add_argument("--valid-pp", type=float, default=1.0)
+    ap.add_argument("--tol", type=float, default=csim.TOLERANCE)
+    ap.add_argument("--valid-pp", type=float, default=csim.VALID_PP)
     ap.add_argument("--boot", type=int, default=500)
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     d = dict(np.load(args.study))
     names = sorted({k.split("/")[0] for k in d if "/" in k})
-    is_trot = d["is_trot"]
-    rng = np.random.default_rng(0)
+    counts = {
+        name: {"is_trot": d["is_trot"], **{k: d[f"{name}/{k}"] for k in csim.COUNT_KEYS}}
+        for name in names
+    }
+    stats = {name: csim.label_statistics(c) for name, c in counts.items()}
+    ref = stats[args.ref]
+    boot = csim.paired_bootstrap(counts, counts[args.ref], args.boot, seed=0)
     out = {"ref": args.ref, "tolerance": args.tol, "valid_pp": args.valid_pp, "settings": {}}
-    for gait, sel0 in (("crawl", ~is_trot), ("trot", is_trot)):
-        idx = np.flatnonzero(sel0)
-        boots = [rng.choice(idx, idx.size) for _ in range(args.boot)]
-
-        def on(rows, name, n=sel0.size):
-            w = np.bincount(rows, minlength=n)
-            v = (w > 0) & d[f"{name}/valid"]
-            slip = (d[f"{name}/slip_samples"] * w[:, None])[v].sum(0)
-            contact = np.maximum((d[f"{name}/contact_samples"] * w[:, None])[v].sum(0), 1)
-            ev = (d[f"{name}/events"] * w[:, None])[v].sum(0) / max((w * v).sum(), 1)
-            return slip / contact, ev, (w * d[f"{name}/valid"]).sum() / w.sum()
-
-        ref_b = [on(b, args.ref) for b in boots]
-        ref = on(idx, args.ref)
-        noise = {
-            "slip_fraction_rel_se": (np.std([r[0] for r in ref_b], 0) / np.maximum(ref[0], 1e-12)),
-            "events_rel_se": (np.std([r[1] for r in ref_b], 0) / np.maximum(ref[1], 1e-12)),
-        }
-        for name in names:
-            cur = on(idx, name)
-            cur_b = [on(b, name) for b in boots]
-            ratio_s = ratio(cur[0], ref[0])
-            ratio_e = ratio(cur[1], ref[1])
-            rs = np.array([ratio(c[0], r[0]) for c, r in zip(cur_b, ref_b, strict=True)])
-            re_ = np.array([ratio(c[1], r[1]) for c, r in zip(cur_b, ref_b, strict=True)])
-            ok = (
-                np.all(np.abs(ratio_s - 1) <= args.tol)
-                and np.all(np.abs(ratio_e - 1) <= args.tol)
-                and abs(cur[2] - ref[2]) * 100 <= args.valid_pp
-            )
-            entry = out["settings"].setdefault(name, {"pass": True})
-            entry["pass"] = bool(entry["pass"] and ok)
+    for name in names:
+        verdict = csim.referee_verdict(stats[name], ref, args.tol, args.valid_pp)
+        entry = out["settings"][name] = {"pass": verdict["pass"]}
+        for gait in csim.GAITS:
+            if gait not in ref:
+                continue
+            cur, r, v = stats[name][gait], ref[gait], verdict["gaits"][gait]
+            ci = boot["candidates"][name][gait]
             entry[gait] = {
-                "rollouts": int(idx.size),
-                "valid_fraction": float(cur[2]),
-                "valid_fraction_ref": float(ref[2]),
-                "slip_fraction": cur[0].tolist(),
-                "slip_fraction_ref": ref[0].tolist(),
-                "slip_fraction_ratio": finite_or_none(ratio_s),
-                "slip_fraction_ratio_ci95": [
-                    finite_or_none(x) for x in np.percentile(rs, [2.5, 97.5], axis=0).T
-                ],
-                "events_per_rollout": cur[1].tolist(),
-                "events_per_rollout_ref": ref[1].tolist(),
-                "events_ratio": finite_or_none(ratio_e),
-                "events_ratio_ci95": [
-                    finite_or_none(x) for x in np.percentile(re_, [2.5, 97.5], axis=0).T
-                ],
-                "ref_sampling_noise": {k: v.tolist() for k, v in noise.items()},
+                "rollouts": cur["rollouts"],
+                "valid_fraction": cur["valid_fraction"],
+                "valid_fraction_ref": r["valid_fraction"],
+                "slip_fraction": cur["slip_fraction"],
+                "slip_fraction_ref": r["slip_fraction"],
+                "slip_fraction_ratio": v["slip_fraction_ratio"],
+                "slip_fraction_ratio_ci95": ci["slip_fraction_ratio_ci95"],
+                "events_per_rollout": cur["events_per_rollout"],
+                "events_per_rollout_ref": r["events_per_rollout"],
+                "events_ratio": v["events_ratio"],
+                "events_ratio_ci95": ci["events_ratio_ci95"],
+                "ref_sampling_noise": boot["reference_noise"][gait],
+                "failures": v["failures"],
             }
     if args.out:
         with open(args.out, "w") as f:
             json.dump(out, f, indent=2)
     for name, e in out["settings"].items():
         print(f"{name} vs {args.ref}: {'PASS' if e['pass'] else 'FAIL'}")
-        for gait in ("crawl", "trot"):
+        for gait in csim.GAITS:
+            if gait not in e:
+                continue
             g = e[gait]
             print(
                 f"  {gait:5s} valid {g['valid_fraction']:.4f} (ref {g['valid_fraction_ref']:.4f})"
