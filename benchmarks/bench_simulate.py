@@ -514,6 +514,9 @@ def main():
     parser.add_argument("--workers", type=int, default=8, help="concurrent compiles")
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
+    if args.profile and args.solver_batch not in args.batches:  # the profiled program is one
+        parser.error(f"--profile runs the full program at --solver-batch {args.solver_batch}: "
+                     f"give that batch in --batches (got {args.batches})")  # fmt: skip
     t_start = time.perf_counter()
     global ROBOT
     ROBOT = args.robot

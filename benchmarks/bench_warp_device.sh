@@ -65,7 +65,9 @@ case $stage in
   ;;
 7)  # where the full rollout's step goes, op by op: XLA's command buffers off (issue 24, item 3)
   ok_site
-  timeout 280 python3 benchmarks/bench_simulate.py --batches --solvers --solver-batch 8192 \
+  # --batches 8192: the profile runs the full program at --solver-batch, which only a batch of
+  # the curve compiles (an empty --batches gave "profile failed: KeyError('full 8192')")
+  timeout 280 python3 benchmarks/bench_simulate.py --batches 8192 --solvers --solver-batch 8192 \
     --c-rollouts 0 --profile --no-command-buffers --out $OUT/profile.json 2>&1 \
     | grep -v "^Module " | tail -40 | tee $OUT/profile.log
   ;;
