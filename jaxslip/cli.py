@@ -6,6 +6,7 @@ of type ``InputError`` become one line on stderr and exit status 2.
 """
 
 import argparse
+import contextlib
 import os
 import sys
 import threading
@@ -150,28 +151,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "(the config then equals it).",
     )
     _add_detector(p)
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--data", metavar="DIR", help="dataset (jaxslip simulate)")
-    src.add_argument(
-        "--simulate",
-        choices=_scenario_names(),
-        metavar="SCENARIO",
-        help="simulate this scenario in this process instead of reading --data "
-        "(see --rollouts, --seconds, --sim-seed, --sim-batch, --save-data)",
-    )
-    p.add_argument("--rollouts", type=_positive_int, default=4096, help="--simulate: rollouts")
-    p.add_argument(
-        "--seconds", type=_positive_float, default=None, help="--simulate: rollout length"
-    )
-    p.add_argument("--sim-seed", type=int, default=0, help="--simulate: dataset seed")
-    p.add_argument(
-        "--sim-batch", type=_positive_int, default=4096, help="--simulate: rollouts at once"
-    )
-    p.add_argument("--save-data", metavar="DIR", help="--simulate: also write the dataset here")
-    _add_robot(p, "--simulate: the robot (--data: the dataset's)")
-    _add_record(p)
-    _add_physics(p, "--simulate: ")
-    _add_randomize(p, "--simulate: ")
+    _add_source(p, rollouts=4096)
     p.add_argument("--out", required=True, metavar="TUNED.json", help="config to write")
     p.add_argument("--report", metavar="DIR", help="also write report (figures, comparisons)")
     p.add_argument("--steps", type=_positive_int, default=200, help="maximum optimiser steps")
@@ -219,6 +199,12 @@ def _build_parser() -> argparse.ArgumentParser:
         "same split (optax; jaxslip.tune.contact), then the detector on it",
     )
     p.add_argument("--no-grid", action="store_true", help="report: skip the grid search")
+    p.add_argument(
+        "--allow-zero-f1",
+        action="store_true",
+        help="write the config even when the validation F1 is 0 at every check although the "
+        "validation rollouts hold slips (refused by default: exit 2, no config)",
+    )
     p.add_argument("--gait", choices=("crawl", "trot"), help="tune on this gait's rollouts only")
     p.add_argument(
         "--operating-point",
@@ -242,7 +228,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "writes SPEC §9 metrics (pooled and per leg) as JSON.",
     )
     p.add_argument("--config", required=True, metavar="C.json|NAME", help=_config_help())
-    p.add_argument("--data", required=True, metavar="DIR", help="dataset")
+    _add_source(p, rollouts=256)
     p.add_argument("--json", required=True, metavar="OUT.json", help="metrics to write")
     p.add_argument("--eps-v-mode", choices=("config", "percentile"), default="config")
     p.add_argument("--contact", choices=("estimated", "true", "planned", "fused"),
@@ -270,7 +256,7 @@ def _build_parser() -> argparse.ArgumentParser:
         type=_param_values,
         help="values of one scalar parameter of the detector (repeat for several)",
     )
-    p.add_argument("--data", required=True, metavar="DIR", help="dataset")
+    _add_source(p, rollouts=256)
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
     p.add_argument("--config", metavar="C.json|NAME",
                    help=_config_help("fixed parameters (default: thesis)"))  # fmt: skip
@@ -360,6 +346,12 @@ def _add_physics(p: argparse.ArgumentParser, what: str = "") -> None:
         help=f"{what}the physics implementation: mjx (MJX's JAX implementation, default) or "
         "warp (MuJoCo Warp; needs warp-lang: pip install jaxslip[warp]; one device)",
     )
+    p.add_argument(
+        "--deterministic",
+        action="store_true",
+        help=f"{what}the same seed gives the same rollouts bit for bit on a GPU too (XLA's "
+        "deterministic ops; mjx only; recorded in the manifest; costs time on a GPU)",
+    )
 
 
 def _add_randomize(p: argparse.ArgumentParser, what: str = "") -> None:
@@ -435,6 +427,32 @@ def _add_devices(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="split the rollouts over the first N local JAX devices (default: all)",
     )
+
+
+def _add_source(p: argparse.ArgumentParser, rollouts: int) -> None:
+    """--data DIR or --simulate SCENARIO, and the flags of the simulation (``_simulated``)."""
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", metavar="DIR", help="dataset (jaxslip simulate)")
+    src.add_argument(
+        "--simulate",
+        choices=_scenario_names(),
+        metavar="SCENARIO",
+        help="simulate this scenario in this process instead of reading --data "
+        "(see --rollouts, --seconds, --sim-seed, --sim-batch, --save-data)",
+    )
+    p.add_argument("--rollouts", type=_positive_int, default=rollouts, help="--simulate: rollouts")
+    p.add_argument(
+        "--seconds", type=_positive_float, default=None, help="--simulate: rollout length"
+    )
+    p.add_argument("--sim-seed", type=int, default=0, help="--simulate: dataset seed")
+    p.add_argument(
+        "--sim-batch", type=_positive_int, default=4096, help="--simulate: rollouts at once"
+    )
+    p.add_argument("--save-data", metavar="DIR", help="--simulate: also write the dataset here")
+    _add_robot(p, "--simulate: the robot (--data: the dataset's)")
+    _add_record(p)
+    _add_physics(p, "--simulate: ")
+    _add_randomize(p, "--simulate: ")
 
 
 def _add_processes(p: argparse.ArgumentParser, wait: bool = False) -> None:
@@ -628,14 +646,18 @@ def _add_record(p: argparse.ArgumentParser) -> None:
         "read), 'all' (also the raw label quantities contact_force_n and foot_vel_w, "
         "q_des, qd_des, base_pos_w) or comma-separated names",
     )
+    p.add_argument(
+        "--compress",
+        action="store_true",
+        help="store the dataset's chunks deflate-compressed (about 22 %% smaller, slower to "
+        "write; readers need nothing)",
+    )
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     """``jaxslip simulate``: runs the scenario's rollouts and writes the dataset."""
-    from tqdm import tqdm
-
-    from jaxslip import generate, robots
-    from jaxslip.model import randomize, scenarios
+    from jaxslip import generate
+    from jaxslip.model import scenarios
 
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.scenario]
     if os.path.exists(args.out) and not os.path.isdir(args.out):
@@ -644,35 +666,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     process = _join(args)
     _check_physics(args)
     _check_devices(args)
-    randomization = _randomization(args)
-    robot = robots.load(args.robot)
-    randomize.check_rate(randomization, robot.timestep_s)
-    batch = min(args.batch, args.rollouts)
-    _say_chunks(process, args.rollouts, batch, "--out", args.out)
-    desc = f"simulate {robot.name} {args.scenario}"
-    with tqdm(unit="step", unit_scale=True, desc=desc) as bar:
-
-        def progress(done, total):
-            bar.total = total
-            bar.update(done - bar.n)
-
-        manifest = generate.generate_dataset(
-            args.out,
-            args.scenario,
-            args.rollouts,
-            seconds,
-            args.seed,
-            batch=batch,
-            v_slip=args.v_slip,
-            noise_scale=args.noise_scale,
-            on_progress=progress,
-            devices=args.devices,
-            record=args.record,
-            robot=robot,
-            physics=args.physics,
-            randomization=randomization,
-            wait_s=args.wait_s,
-        )
+    job = _sim_job(args, args.scenario, seconds, args.seed, args.batch, v_slip=args.v_slip,
+                   noise_scale=args.noise_scale)  # fmt: skip
+    _say_chunks(process, job.rollouts, job.batch, "--out", args.out)
+    with _progress_bar(f"simulate {job.robot.name} {job.scenario}") as progress:
+        manifest = generate.write_job(job, args.out, progress, args.devices, args.wait_s)
     for r in manifest.get("regenerated", []):
         print(f"{args.out}: regenerated {r['file']} ({r['problem']})")
     c = manifest["counts"]
@@ -818,8 +816,11 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     _check_outputs([("--out", out), ("--report", args.report), ("--save-data", args.save_data)],
                    [args.data], robot=args.robot if args.simulate else None)  # fmt: skip
     t0 = time.perf_counter()
-    source = args.data if args.simulate is None else _simulate_in_process(args, process)
-    sim_s = None if args.simulate is None else time.perf_counter() - t0
+    source = _source(args, process)
+    from jaxslip import generate
+
+    on_device = isinstance(source, generate.Simulation)  # simulated as the tune reads it
+    sim_s = None if args.simulate is None or on_device else time.perf_counter() - t0
     what = ("tunes on every training rollout (each process loads them all); the minibatches, "
             "calibration and validation are split over")  # fmt: skip
     _say_rows(process, args.devices, what, "config")
@@ -838,12 +839,13 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             on_step=on_step,
             on_stage=lambda s: bar.set_description(s), devices=args.devices, gait=args.gait,
             detector=args.detector, operating_point=args.operating_point,
-            tune_contact=args.tune_contact,
+            tune_contact=args.tune_contact, allow_zero_f1=args.allow_zero_f1,
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")
     timing = summary["timing_s"] if sim_s is None else {"simulate": sim_s, **summary["timing_s"]}
-    print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items()))
+    print("time: " + ", ".join(f"{k.replace('_', ' ')} {v:.1f} s" for k, v in timing.items())
+          + (" (load: simulated and reduced on the device)" if on_device else ""))  # fmt: skip
     print(f"tuned {m['detector']}: {_format_params(m['params'])}")
     if m.get("contact"):
         print(f"contact estimate: {_format_params(m['contact'])}")
@@ -898,43 +900,85 @@ def _format_params(params: dict) -> str:
     return ", ".join(f"{k} {fmt(v)}" for k, v in params.items())
 
 
+def _source(args: argparse.Namespace, process: tuple[int, int] = (0, 1)):
+    """What ``--data`` / ``--simulate`` name: the dataset folder, or the rollouts simulated."""
+    return args.data if args.simulate is None else _simulate_in_process(args, process)
+
+
 def _simulate_in_process(args: argparse.Namespace, process: tuple[int, int] = (0, 1)):
-    """``jaxslip tune --simulate``: the rollouts in memory (``--save-data``: also on disk).
+    """``--simulate``: the rollouts in memory (``--save-data``: also on disk).
 
     Several processes: each simulates its chunks into ``--save-data`` (needed:
     shared storage), then every process reads the whole dataset from it.
     """
-    from tqdm import tqdm
+    from jaxslip import data, generate
+    from jaxslip.model import scenarios
 
-    from jaxslip import files, generate, robots
-    from jaxslip.model import randomize, scenarios
-
-    files.writable_file(args.out, "--out")
     _check_physics(args, devices=False)
-    randomization = _randomization(args)
     # MuJoCo Warp simulates on one device; --devices is then the tuner's alone
-    sim_devices = 1 if args.physics == "warp" else args.devices
+    sim_devices = 1 if args.physics == "warp" else getattr(args, "devices", None)
     if process[1] > 1 and args.save_data is None:
         raise InputError("--save-data", None, f"{process[1]} processes simulate into one dataset "
                          "folder on storage they all see; name it (--save-data DIR)")  # fmt: skip
+    seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
+    job = _sim_job(args, args.simulate, seconds, args.sim_seed, args.sim_batch)
+    if args.save_data is None and process[1] == 1 and generate.Simulation.on_device(job):
+        # simulated when the stage reads it, each chunk reduced on the device
+        return generate.Simulation(job, _StepBar(f"simulate {job.robot.name} {job.scenario}"),
+                                   sim_devices)  # fmt: skip
+    _say_chunks(process, job.rollouts, job.batch, "--save-data", args.save_data)
+    with _progress_bar(f"simulate {job.robot.name} {job.scenario}") as progress:
+        wait_s = getattr(args, "wait_s", data.WAIT_S)
+        return generate.simulate_job(job, args.save_data, progress, sim_devices, wait_s)
+
+
+def _sim_job(args: argparse.Namespace, scenario: str, seconds: float, seed: int, batch: int,
+             **settings):  # fmt: skip
+    """The ``generate.SimJob`` of a command's simulation flags (bad values: exit 2)."""
+    from jaxslip import generate, robots
+    from jaxslip.model import randomize
+
+    randomization = _randomization(args)
     robot = robots.load(args.robot)
     randomize.check_rate(randomization, robot.timestep_s)
-    seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
-    batch = min(args.sim_batch, args.rollouts)
-    _say_chunks(process, args.rollouts, batch, "--save-data", args.save_data)
-    desc = f"simulate {robot.name} {args.simulate}"
+    return generate.SimJob.make(
+        scenario, args.rollouts, seconds, seed, batch=min(batch, args.rollouts),
+        record=args.record, robot=robot, physics=args.physics, randomization=randomization,
+        deterministic=args.deterministic, compress=args.compress, **settings,
+    )  # fmt: skip
+
+
+class _StepBar:
+    """A ``generate.Simulation``'s ``on_progress(done, total)``: a tqdm bar of steps.
+
+    Opened on first use (the simulation runs when a stage reads it), closed when done.
+    """
+
+    def __init__(self, desc: str):
+        self.desc, self.bar = desc, None
+
+    def __call__(self, done: int, total: int) -> None:
+        from tqdm import tqdm
+
+        if self.bar is None:
+            self.bar = tqdm(unit="step", unit_scale=True, desc=self.desc, total=total)
+        self.bar.update(done - self.bar.n)
+        if done >= total:
+            self.bar.close()
+
+
+@contextlib.contextmanager
+def _progress_bar(desc: str):
+    """A tqdm bar of simulated steps; yields the ``on_progress(done, total)`` callback."""
+    from tqdm import tqdm
+
     with tqdm(unit="step", unit_scale=True, desc=desc) as bar:
 
         def progress(done, total):
             bar.total = total
             bar.update(done - bar.n)
 
-        return generate.simulate_scenario(
-            args.simulate, args.rollouts, seconds, args.sim_seed, batch=batch,
-            on_progress=progress, devices=sim_devices, record=args.record,
-            out_dir=args.save_data, robot=robot, physics=args.physics, wait_s=args.wait_s,
-            randomization=randomization,
-        )  # fmt: skip
+        yield progress
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -945,9 +989,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from jaxslip.tune import pipeline
 
     files.writable_file(args.json, "--json")
-    _check_outputs([("--json", args.json)], [args.data], [args.config])
+    _check_outputs([("--json", args.json), ("--save-data", args.save_data)], [args.data],
+                   [args.config], robot=args.robot if args.simulate else None)  # fmt: skip
+    source = _source(args)
     out = pipeline.evaluate_dataset(
-        args.config, args.data, args.eps_v_mode, args.contact, args.gait,
+        args.config, source, args.eps_v_mode, args.contact, args.gait,
         args.allow_robot_mismatch,
     )  # fmt: skip
     files.write_json(pathlib.Path(args.json), out)
@@ -955,7 +1001,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     agree = out.get("contact_agreement") or {}
     contact = ", ".join(f"{100 * v:.2f} % of {k}" for k, v in agree.items() if v is not None)
     print(
-        f"{args.data}: {out['n_rollouts']} valid rollouts ({out['n_invalid']} invalid skipped): "
+        f"{source}: {out['n_rollouts']} valid rollouts ({out['n_invalid']} invalid skipped): "
         f"F1 {out['f1'] or 0:.3f}, event recall {out['event_recall'] or 0:.3f}, false alarms "
         f"per leg-minute {fa}, flags in true swing {100 * (out['swing_flag_fraction'] or 0):.1f} %"
         + (f"; contact estimate agrees in {contact}" if contact else "")
@@ -980,9 +1026,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                                          "eps_p": "eps-p", "lowpass_cutoff_hz": "cutoff"}[name],
                                  None, "is a thesis parameter; use --param NAME=...")  # fmt: skip
             grid[name] = values
-    _check_outputs([("--out", args.out)], [args.data], [args.config])
+    _check_outputs([("--out", args.out), ("--save-data", args.save_data)], [args.data],
+                   [args.config], robot=args.robot if args.simulate else None)  # fmt: skip
     process = _join(args)
     _check_devices(args)
+    source = _source(args, process)
     _say_rows(process, args.devices, "evaluates every grid block on rollouts split over",
               "sweep's files")  # fmt: skip
     with tqdm(unit="block", desc="sweep") as bar:
@@ -992,7 +1040,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
         path = pipeline.sweep_dataset(
-            args.data, args.out, grid, args.factors, args.eps_v_mode, args.config, args.contact,
+            source, args.out, grid, args.factors, args.eps_v_mode, args.config, args.contact,
             args.block, on_block, args.devices, args.detector, args.allow_robot_mismatch,
         )  # fmt: skip
     if process[0] == 0:
@@ -1042,6 +1090,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     compile_cache.enable()  # JAXSLIP_CACHE_DIR; before the first compile
     try:
+        if getattr(args, "deterministic", False):  # before JAX starts its backends
+            from jaxslip.model import physics
+
+            physics.set_deterministic(args.physics)
         return int(args.func(args) or 0)
     except InputError as err:
         print(f"jaxslip {args.command}: error: {err}", file=sys.stderr)

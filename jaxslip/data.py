@@ -71,6 +71,28 @@ from jaxslip.files import _json_default, atomic_write_bytes, write_json
 MANIFEST = "manifest.json"
 FORMAT_VERSION = 1
 ALWAYS_LOADED = ("t", "valid", "rollout_index")  # loaded whatever keys are asked for
+#: Series a dataset need not store, each with the stored series it is read from: the feet
+#: in B are the forward kinematics of the measured joints (SPEC §2, ``kinematics.feet_b``,
+#: as the simulator computes them), read with the dataset's robot.
+DERIVED = {"foot_pos_b": ("q",), "foot_vel_b": ("q", "qd")}
+_DERIVE_ROLLOUTS = 128  # rollouts whose feet are computed at once (bounded memory)
+#: Series a dataset stores as float16 (half the bytes; read back as float32, ``widen``):
+#: those whose rounding to float16 changes no flag, count or metric of the frozen tests,
+#: each alone and all together (with the derived feet); the rest stay float32 (q, qd,
+#: foot_pos_des_b, base_quat_w change flags in float16, foot_vel_des_b a calibrated sweep's
+#: counts; every series changes some flags in bfloat16). BENCHMARKS.md "Dataset bytes".
+STORED_HALF = ("tau", "gravity_b", "imu_gyro_b", "imu_acc_b", "base_vel_w", "foot_mu")
+
+
+def widen(arrays: dict) -> dict:
+    """``arrays`` with every float16 one as float32 (numpy or JAX: where it is)."""
+    return {k: v.astype(np.float32) if v.dtype == np.float16 else v for k, v in arrays.items()}
+
+
+#: How ``DatasetWriter(compress=True)`` stores chunks (the manifest's ``compression``).
+#: Sensor noise leaves float32 series little to take: 22 % smaller at 21 MB/s per core
+#: (BENCHMARKS.md, "Dataset bytes").
+COMPRESSION = "deflate"
 WAIT_S = 1800.0  # several processes: longest wait for another process's next chunk [s]
 DIGEST = "sha256"  # the hashlib algorithm of a chunk entry's checksum (the entry's key)
 # Whether readers also hash every chunk whole (DIGEST). They always check its size, the
@@ -106,17 +128,23 @@ def _member_crcs(path: pathlib.Path) -> dict[str, str]:
         return {i.filename.removesuffix(".npy"): f"{i.CRC:08x}" for i in zf.infolist()}
 
 
-def _save_chunk(f, arrays: dict) -> None:
-    """Writes ``arrays`` to the open file ``f`` as an uncompressed ``.npz``, reproducibly.
+def _save_chunk(f, arrays: dict, compress: bool = False) -> None:
+    """Writes ``arrays`` to the open file ``f`` as an ``.npz``, reproducibly.
 
     ``np.savez`` stamps each member with the time of writing; here every
     member has the same fixed timestamp and the members come in key order,
     so the same arrays give the same bytes (and checksum) whenever and
     wherever they are written: a regenerated chunk is the original, bit for bit.
+    ``compress``: members deflated (``COMPRESSION``, as ``np.savez_compressed``
+    stores them; ``np.load`` reads either), at zlib's fastest level.
     """
-    with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+    mode = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(f, mode="w", compression=mode, compresslevel=1 if compress else None,
+                         allowZip64=True) as zf:  # fmt: skip
         for key in sorted(arrays):
             info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_TIME)
+            info.compress_type = mode
+            info._compresslevel = 1  # zlib level (Python ≥ 3.13 also names it compress_level)
             with zf.open(info, "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(arrays[key]), allow_pickle=False)
 
@@ -250,6 +278,7 @@ def read_chunk(
     except _READ_ERRORS as err:
         raise InputError(str(path), None, f"unreadable chunk ({type(err).__name__}: {err}); "
                          f"{fix}") from None  # fmt: skip
+    out = widen(out)
     n = (entry or {}).get("rollouts")
     if n is not None and "valid" in out and out["valid"].shape[:1] != (n,):
         raise InputError(str(path), "valid", f"holds {len(out['valid'])} rollouts, the "
@@ -365,6 +394,7 @@ class DatasetWriter:
         the manifest: when it starts (if none exists) and in ``finish``, after
         waiting for every chunk's file. The others ``wait_complete``.
       lead: with ``shared``, whether this process writes the manifest.
+      compress: store the chunks deflate-compressed (``_save_chunk``).
     """
 
     IDENTITY_KEYS = (
@@ -378,9 +408,15 @@ class DatasetWriter:
     )
 
     def __init__(
-        self, out_dir: str | os.PathLike, header: dict, shared: bool = False, lead: bool = True
+        self,
+        out_dir: str | os.PathLike,
+        header: dict,
+        shared: bool = False,
+        lead: bool = True,
+        compress: bool = False,
     ):
         self.dir = pathlib.Path(out_dir)
+        self.compress = bool(compress)
         self.header = {"format_version": FORMAT_VERSION, **header}
         self.shared = bool(shared)
         self.lead = bool(lead) or not self.shared
@@ -454,7 +490,7 @@ class DatasetWriter:
         self.keys = keys
         n = int(arrays["valid"].shape[0])
         path = self.dir / chunk_name(index)
-        atomic_write_bytes(path, lambda f: _save_chunk(f, arrays))
+        atomic_write_bytes(path, lambda f: _save_chunk(f, arrays, self.compress))
         entry = {
             "index": index,
             "file": chunk_name(index),
@@ -699,10 +735,22 @@ class MemoryDataset(NamedTuple):
 Source = str | os.PathLike | MemoryDataset
 
 
+def source_identity(directory: Source):
+    """A dataset as a resumable stage (a sweep) records it.
+
+    Its folder's real path, or, in memory, the fields of its manifest that identify it
+    (scenario, seed, rollouts, config, ...): a rerun that simulates the same rollouts resumes.
+    """
+    if not isinstance(directory, str | os.PathLike):  # in memory, or simulated on the device
+        return {"simulated": json.loads(json.dumps(_identity(directory.manifest),
+                                                   default=_json_default))}  # fmt: skip
+    return str(pathlib.Path(directory).resolve())
+
+
 def manifest_location(directory: Source) -> str:
     """Where a dataset's manifest is: the resolved ``DIR/manifest.json``, or the in-memory name."""
-    if isinstance(directory, MemoryDataset):
-        return directory.name
+    if not isinstance(directory, str | os.PathLike):  # in memory, or simulated on the device
+        return str(directory)
     return str(pathlib.Path(directory, MANIFEST).resolve())
 
 
@@ -720,6 +768,90 @@ def load_manifest(directory: Source) -> dict:
     return _read_manifest(pathlib.Path(directory))
 
 
+def derivable(stored) -> set[str]:
+    """The ``DERIVED`` series that arrays ``stored`` give without storing them."""
+    stored = set(stored)
+    return {k for k, src in DERIVED.items() if k not in stored and set(src) <= stored}
+
+
+def robot_of_manifest(manifest: dict, source: str = "dataset"):
+    """The robot a dataset was simulated with (its manifest's ``robot``).
+
+    A dataset records the runtime part of its robot (``Robot.to_config``), so
+    reading it needs no MuJoCo; datasets written before robots were recorded
+    are of ``robots.DEFAULT`` (HyQ, the only robot then).
+    """
+    from jaxslip import robots
+
+    if "robot" in manifest:
+        return robots.from_config(manifest["robot"], source)
+    return robots.load(robots.DEFAULT)
+
+
+def _stored_for(keys: list[str] | None, stored) -> list[str] | None:
+    """The stored arrays to read for ``keys``: a derived series' sources in its place."""
+    if keys is None:
+        return None
+    wanted = set(keys)
+    for k in derivable(stored) & wanted:
+        wanted = (wanted - {k}) | set(DERIVED[k])
+    return sorted(wanted)
+
+
+def with_derived(arrays: dict, keys: list[str] | None, manifest: dict, source: str,
+                 stored=None) -> dict:  # fmt: skip
+    """``arrays`` read for ``keys`` (None: all), with the ``DERIVED`` series asked for added.
+
+    Sources read only to derive a series are dropped again. Host (numpy) arrays are
+    derived in blocks of ``_DERIVE_ROLLOUTS`` rollouts and come back to the host; JAX
+    arrays stay on their device (``jaxslip.generate.Simulation``).
+
+    Args:
+      arrays: the arrays read (a derived series' sources among them).
+      keys: the series asked for (None: all there are).
+      manifest: the dataset's manifest (its robot's kinematics).
+      source: the dataset's name, for errors.
+      stored: the series the dataset stores (default: those of ``arrays``).
+    """
+    stored = arrays if stored is None else stored
+    want = sorted(derivable(stored) if keys is None else derivable(stored) & set(keys))
+    if not want:
+        return arrays
+    from jaxslip.model import kinematics
+
+    feet = kinematics.jitted_feet_b(robot_of_manifest(manifest, source))
+    q = arrays["q"]
+    qd = arrays["qd"] if "qd" in arrays else q * 0
+    if not isinstance(q, np.ndarray):  # on the device: at once, no copy to the host
+        pos, vel = feet(q, qd)
+    else:
+        n, block = q.shape[0], min(_DERIVE_ROLLOUTS, q.shape[0])
+        parts = []
+        for i in range(0, n, block):  # one compiled shape: the last block padded
+            rows = slice(i, min(i + block, n))
+            pad = [(0, block - (rows.stop - i))] + [(0, 0)] * (q.ndim - 1)
+            p, v = feet(np.pad(q[rows], pad), np.pad(qd[rows], pad))
+            parts.append((np.asarray(p)[: rows.stop - i], np.asarray(v)[: rows.stop - i]))
+        pos, vel = (np.concatenate([x[j] for x in parts]) for j in (0, 1))
+    derived = {"foot_pos_b": pos, "foot_vel_b": vel}
+    out = {k: v for k, v in arrays.items() if keys is None or k in keys or k in ALWAYS_LOADED}
+    return out | {k: derived[k] for k in want}
+
+
+def available_keys(directory: Source) -> set[str]:
+    """The series a dataset gives: those it stores (its first chunk's) and ``derivable`` ones."""
+    if isinstance(directory, MemoryDataset):
+        stored = set(directory.arrays)
+    else:
+        directory = pathlib.Path(directory)
+        manifest = _read_manifest(directory)
+        stored = set(manifest.get("keys") or ())
+        if not stored and manifest["chunks"]:
+            first = manifest["chunks"][0]
+            stored = set(read_chunk(directory / first["file"], first))
+    return stored | derivable(stored)
+
+
 def iter_chunks(
     directory: str | os.PathLike, keys: list[str] | None = None
 ) -> Iterator[dict[str, np.ndarray]]:
@@ -727,8 +859,8 @@ def iter_chunks(
 
     Args:
       directory: dataset directory.
-      keys: arrays to load (default: all). ``t``, ``valid`` and
-        ``rollout_index`` are always included.
+      keys: arrays to load (default: all, the ``DERIVED`` ones it does not store
+        included). ``t``, ``valid`` and ``rollout_index`` are always included.
 
     Raises:
       InputError: not a dataset, a damaged chunk (``read_chunk``: size,
@@ -736,8 +868,15 @@ def iter_chunks(
     """
     directory = pathlib.Path(directory)
     manifest = _read_manifest(directory)
+    listed = manifest.get("keys")
     for entry in sorted(manifest["chunks"], key=lambda c: c["first_rollout"]):
-        yield read_chunk(directory / entry["file"], entry, keys, manifest.get("keys"))
+        path = directory / entry["file"]
+        stored = listed
+        if stored is None:  # datasets before ``keys``: what the chunk holds
+            with np.load(path, allow_pickle=False) as npz:
+                stored = [k for k in npz.files]
+        arrays = read_chunk(path, entry, _stored_for(keys, stored), listed)
+        yield with_derived(arrays, keys, manifest, str(path), stored)
 
 
 def load_rollouts(directory: Source, keys: list[str] | None = None) -> dict[str, np.ndarray]:
@@ -759,11 +898,13 @@ def load_rollouts(directory: Source, keys: list[str] | None = None) -> dict[str,
     """
     if isinstance(directory, MemoryDataset):
         arrays = directory.arrays
-        names = list(arrays) if keys is None else sorted(set(keys) | set(ALWAYS_LOADED))
+        sources = _stored_for(keys, arrays)
+        names = list(arrays) if sources is None else sorted(set(sources) | set(ALWAYS_LOADED))
         missing = [k for k in names if k not in arrays]
         if missing:
             raise InputError(directory.name, missing[0], "no such array in the dataset")
-        return {k: arrays[k] for k in names}
+        return with_derived(widen({k: arrays[k] for k in names}), keys, directory.manifest,
+                            directory.name, arrays)  # fmt: skip
     chunks = list(iter_chunks(directory, keys))
     if not chunks:
         raise InputError(str(directory), None, "dataset has no chunks yet")

@@ -23,6 +23,7 @@ and ``gait`` (N,) ``'<U5'`` ("crawl" or "trot"); the manifest lists its keys.
 import concurrent.futures
 import dataclasses
 from collections.abc import Callable, Iterator, Sequence
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -34,11 +35,11 @@ from jaxslip.model import gait, labels, randomize, scenarios, sensors, simulate
 from jaxslip.model import physics as phys
 from jaxslip.robots.robot import Robot
 
-# What the default dataset keeps: everything a reader of the dataset uses.
+# What the default dataset keeps: everything a reader of the dataset uses, less what it
+# derives on reading (``data.DERIVED``: ``foot_pos_b`` and ``foot_vel_b``, the forward
+# kinematics of the measured joints q and qd, 22 % of the bytes).
 RECORD_DEFAULT = (
     # thesis detector (SPEC §4); the state estimator (SPEC §11) also reads the feet
-    "foot_pos_b",
-    "foot_vel_b",
     "foot_pos_des_b",
     "foot_vel_des_b",
     # contact estimate from torques (SPEC §3)
@@ -127,21 +128,7 @@ def solver_settings(robot: Robot, model=None, implementation: str = phys.DEFAULT
     }
 
 
-def header(
-    robot: Robot,
-    scenario: str,
-    rollouts: int,
-    seconds: float,
-    seed: int,
-    batch: int,
-    chunk_steps: int,
-    v_slip: float,
-    noise_scale: float,
-    fields: tuple[str, ...],
-    mesh=None,
-    physics: str = phys.DEFAULT,
-    randomization: randomize.Randomization = randomize.NOMINAL,
-) -> dict:
+def header(job: "SimJob", mesh=None) -> dict:
     """The manifest fields that identify a simulated dataset, and its provenance.
 
     ``randomization`` (when any factor is active) is part of the identity as
@@ -150,32 +137,38 @@ def header(
     ``robot`` is the runtime part of the robot (``Robot.to_config``: name, digest,
     joint names, kinematic chain), so that every later stage — contact from
     torques, kinematics, the exported config — reads the robot from the dataset.
+    ``deterministic`` (when on) is part of the identity too; ``compression`` is not
+    (each chunk's file says how it is stored).
     """
+    robot, randomization = job.robot, job.randomization
     config = {
         # float32 results differ with the batch size at round-off level (XLA
         # compiles per shape), so the batch is part of the identity: a resume
         # with another --batch is refused instead of mixing layouts
-        "batch_rollouts": int(batch),
-        "chunk_steps": int(chunk_steps),
-        "noise_scale": float(noise_scale),
+        "batch_rollouts": job.batch,
+        "chunk_steps": job.chunk_steps,
+        "noise_scale": job.noise_scale,
         "timestep_s": robot.timestep_s,
-        "physics": solver_settings(robot, implementation=physics),
-        "record": list(fields),
+        "physics": solver_settings(robot, implementation=job.physics),
+        "record": list(job.fields),
+        "stored_half": [f for f in job.fields if f in data.STORED_HALF],
         "gait_defaults": {"stand_s": gait.STAND_S, "ramp_s": gait.RAMP_S},
     }
-    if scenario == "random":
+    if job.deterministic:
+        config["deterministic"] = True
+    if job.scenario == "random":
         config["random_ranges"] = dataclasses.asdict(scenarios.RandomRanges.for_robot(robot))
     if randomization:
         config["randomization"] = randomization.to_json()
-    return {
+    head = {
         "robot": robot.to_config(),
-        "scenario": scenario,
-        "seed": int(seed),
-        "rollouts": int(rollouts),
-        "seconds": float(seconds),
+        "scenario": job.scenario,
+        "seed": job.seed,
+        "rollouts": job.rollouts,
+        "seconds": job.seconds,
         "config": config,
         "labels": {
-            "v_slip": float(v_slip),
+            "v_slip": job.v_slip,
             "f_contact_min_n": robot.defaults.label_contact_min_n,
             "fall_height_m": robot.defaults.fall_height_m,
             "fall_angle_rad": robot.defaults.fall_angle_rad,
@@ -183,29 +176,98 @@ def header(
         "versions": data.versions(),
         "device": data.device_info(mesh),
     }
+    if job.compress:
+        head["compression"] = data.COMPRESSION
+    return head
 
 
 @dataclasses.dataclass(frozen=True)
-class _Plan:
+class SimJob:
+    """One simulation's settings: what ``jaxslip simulate`` and ``tune --simulate`` run.
+
+    The one value that carries them from the command line to the manifest's
+    ``header`` (build it with ``SimJob.make``, which checks them).
+
+    Attributes:
+      robot: the robot.
+      scenario: a name of ``scenarios.SCENARIOS``.
+      rollouts: number of rollouts N.
+      seconds: duration of each rollout [s].
+      seed: dataset seed; rollout i depends only on (seed, i).
+      batch: rollouts per chunk, simulated at once on each device.
+      chunk_steps: physics steps per compiled time chunk.
+      v_slip: slip label threshold [m/s] (SPEC §8).
+      noise_scale: multiplies the sensor noise levels (``scenarios.rollout_params``).
+      fields: the ``simulate.Record`` fields kept (``record_fields``).
+      physics: the physics implementation (``jaxslip.model.physics``).
+      randomization: the sim-to-real factors (SPEC §14).
+      deterministic: GPU runs whose results a seed fixes bit for bit
+        (``physics.deterministic``; recorded in the manifest's ``config``).
+      compress: chunks stored deflate-compressed (same arrays; ``data.DatasetWriter``).
+    """
+
     robot: Robot
     scenario: str
     rollouts: int
     seconds: float
     seed: int
-    batch: int
-    chunk_steps: int
-    v_slip: float
-    noise_scale: float
-    fields: tuple[str, ...]
+    batch: int = 8
+    chunk_steps: int = 1000
+    v_slip: float = labels.V_SLIP_MPS
+    noise_scale: float = 1.0
+    fields: tuple[str, ...] = ()
     physics: str = phys.DEFAULT
     randomization: randomize.Randomization = randomize.NOMINAL
+    deterministic: bool = False
+    compress: bool = False
+
+    @classmethod
+    def make(
+        cls,
+        scenario: str,
+        rollouts: int,
+        seconds: float,
+        seed: int,
+        batch: int = 8,
+        chunk_steps: int = 1000,
+        v_slip: float = labels.V_SLIP_MPS,
+        noise_scale: float = 1.0,
+        record: str | Sequence[str] = "default",
+        robot: Robot | str | None = None,
+        physics: str = phys.DEFAULT,
+        randomization: randomize.Randomization | None = None,
+        deterministic: bool = False,
+        compress: bool = False,
+    ) -> "SimJob":
+        """A checked ``SimJob``.
+
+        ``robot``: a ``Robot``, shipped name or spec path; ``record``: ``record_fields``'
+        choice; the rest as the attributes.
+
+        Raises:
+          InputError: an unknown physics implementation, scenario or record field.
+        """
+        phys.check(physics)
+        if scenario not in scenarios.SCENARIOS:
+            raise InputError("--scenario", None, f"unknown scenario {scenario!r}; one of "
+                             f"{list(scenarios.SCENARIOS)}")  # fmt: skip
+        return cls(
+            robot=robot_of(robot), scenario=scenario, rollouts=int(rollouts),
+            seconds=float(seconds), seed=int(seed), batch=int(batch),
+            chunk_steps=int(chunk_steps), v_slip=float(v_slip), noise_scale=float(noise_scale),
+            fields=record_fields(record), physics=physics,
+            randomization=randomize.NOMINAL if randomization is None else randomization,
+            deterministic=bool(deterministic), compress=bool(compress),
+        )  # fmt: skip
 
     @property
     def n_steps(self) -> int:
+        """Physics steps per rollout."""
         return int(round(self.seconds / self.robot.timestep_s))
 
     @property
     def n_chunks(self) -> int:
+        """Chunks of the dataset (``batch`` rollouts each, the last padded)."""
         return -(-self.rollouts // self.batch)
 
     def chunk_rollouts(self, b: int) -> tuple[np.ndarray, int]:
@@ -230,7 +292,7 @@ def chunk_share(
 
 
 def _simulate_chunks(
-    plan: _Plan, todo: list[int], mesh, on_steps: Callable[[int, int], None]
+    plan: SimJob, todo: list[int], mesh, on_steps: Callable[[int, int], None], to_host=True
 ) -> Iterator[tuple[int, dict]]:
     """Yields (chunk index, arrays) for the chunks ``todo``, D at a time on D devices.
 
@@ -267,6 +329,8 @@ def _simulate_chunks(
             lambda steps, count=count: on_steps(count, steps),
             mesh,
             plan.fields,
+            to_host,
+            tuple(f for f in plan.fields if f in data.STORED_HALF),
         )
         for j, (b, (idx, c)) in enumerate(zip(group, chunks, strict=True)):
             rows = slice(j * plan.batch, j * plan.batch + c)
@@ -279,7 +343,7 @@ def _simulate_chunks(
         del out
 
 
-def _log_factors(plan: _Plan, arrays: dict, factors: dict, count: int) -> dict:
+def _log_factors(plan: SimJob, arrays: dict, factors: dict, count: int) -> dict:
     """A chunk's arrays with its factors recorded and the host-side ones applied.
 
     Per rollout: ``factor_<name>`` (N,) (directions ``factor_<name>_dir``), the
@@ -302,7 +366,7 @@ def _log_factors(plan: _Plan, arrays: dict, factors: dict, count: int) -> dict:
 
 
 def _run(
-    plan: _Plan,
+    plan: SimJob,
     out_dir,
     keep: bool,
     on_progress: Callable[[int, int], None] | None,
@@ -318,29 +382,17 @@ def _run(
     reads the whole dataset from the folder. Progress counts this process's
     chunks only.
     """
+    if plan.deterministic:
+        phys.set_deterministic(plan.physics)
     mesh = sharding.rollout_mesh(phys.rollout_devices(plan.physics, devices))
-    head = header(
-        plan.robot,
-        plan.scenario,
-        plan.rollouts,
-        plan.seconds,
-        plan.seed,
-        plan.batch,
-        plan.chunk_steps,
-        plan.v_slip,
-        plan.noise_scale,
-        plan.fields,
-        mesh,
-        plan.physics,
-        plan.randomization,
-    )
+    head = header(plan, mesh)
     process, count = jax.process_index(), jax.process_count()
     shared = count > 1  # several processes: each writes its chunks of one folder
     if shared and out_dir is None:
         raise InputError("--save-data", None, f"{count} processes simulate into one dataset "
                          "folder on storage they all see; name it (--save-data DIR)")  # fmt: skip
     writer = (
-        data.DatasetWriter(out_dir, head, shared=shared, lead=process == 0)
+        data.DatasetWriter(out_dir, head, shared=shared, lead=process == 0, compress=plan.compress)
         if out_dir is not None
         else None
     )
@@ -430,27 +482,77 @@ def _read_chunk(writer: data.DatasetWriter, b: int) -> dict:
     return data.read_chunk(writer.dir / data.chunk_name(b), entry, None, writer.keys)
 
 
-def _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale,
-          record, physics, randomization):  # fmt: skip
-    phys.check(physics)
-    if scenario not in scenarios.SCENARIOS:
-        raise InputError(
-            "--scenario", None, f"unknown scenario {scenario!r}; one of {list(scenarios.SCENARIOS)}"
-        )
-    return _Plan(
-        robot=robot_of(robot),
-        scenario=scenario,
-        rollouts=int(rollouts),
-        seconds=float(seconds),
-        seed=int(seed),
-        batch=int(batch),
-        chunk_steps=int(chunk_steps),
-        v_slip=float(v_slip),
-        noise_scale=float(noise_scale),
-        fields=record_fields(record),
-        physics=physics,
-        randomization=randomize.NOMINAL if randomization is None else randomization,
-    )
+class Simulation(NamedTuple):
+    """Rollouts simulated for a consumer on the device, which reads them as a dataset.
+
+    ``tune``, ``evaluate`` and ``sweep --simulate`` (``jaxslip.tune.pipeline``): each
+    chunk's records stay where they were simulated and are reduced there (``reduce``);
+    only what the reduction brings to the host (counts, factors) comes back.
+
+    Attributes:
+      job: the simulation (no sim-to-real factors: those apply on the host,
+        ``on_device`` says whether a job can).
+      on_progress: ``on_progress(rollout_steps_done, total)``.
+      devices: the simulation's devices (``sharding.rollout_mesh``).
+    """
+
+    job: SimJob
+    on_progress: Callable[[int, int], None] | None = None
+    devices: sharding.Devices = None
+
+    def __str__(self) -> str:
+        j = self.job
+        return f"<{j.robot.name} {j.scenario} simulated on the device: seed {j.seed}, " \
+               f"{j.rollouts} rollouts>"  # fmt: skip
+
+    @property
+    def manifest(self) -> dict:
+        """The manifest fields that identify the rollouts (``header``; no counts)."""
+        return {"format_version": data.FORMAT_VERSION, **header(self.job)}
+
+    def keys(self) -> set[str]:
+        """The series each chunk gives (recorded and derived) and the per-rollout keys."""
+        stored = set(self.job.fields) | {"t", *PER_ROLLOUT_KEYS}
+        return stored | data.derivable(stored)
+
+    def reduce(self, reduce: Callable[[dict, dict], Any]) -> tuple[dict, list]:
+        """Simulates chunk by chunk; ``reduce(arrays, manifest)`` of each on the device.
+
+        ``arrays`` holds the chunk's records as JAX arrays (``t``, ``valid``,
+        ``rollout_index`` and ``gait`` on the host), as a dataset's chunk would (derived
+        series not added: the reduction asks ``data.DERIVED`` for them).
+
+        Returns:
+          (the manifest, with its counts; the reductions, in chunk order).
+        """
+        job = self.job
+        if job.deterministic:
+            phys.set_deterministic(job.physics)
+        mesh = sharding.rollout_mesh(phys.rollout_devices(job.physics, self.devices))
+        head = {**header(job, mesh), "format_version": data.FORMAT_VERSION, "complete": True,
+                "chunks": [], "in_memory": True, "keys": sorted(self.keys())}  # fmt: skip
+        total, done, parts = job.rollouts * job.n_steps, 0, []
+        valid = 0
+
+        def on_steps(count, steps):
+            if self.on_progress is not None:
+                self.on_progress(done * job.n_steps + count * steps, total)
+
+        for _, arrays in _simulate_chunks(job, list(range(job.n_chunks)), mesh, on_steps,
+                                          to_host=False):  # fmt: skip
+            parts.append(reduce(data.widen(arrays), head))
+            done += int(arrays["valid"].shape[0])
+            valid += int(np.sum(arrays["valid"]))
+        head["counts"] = {"rollouts": job.rollouts, "valid": valid, "invalid": job.rollouts - valid}
+        return head, parts
+
+    @staticmethod
+    def on_device(job: SimJob) -> bool:
+        """Whether ``job`` can be reduced on the device.
+
+        Not with sim-to-real factors: they apply on the host (``_log_factors``).
+        """
+        return not job.randomization
 
 
 def generate_dataset(
@@ -534,9 +636,20 @@ def generate_dataset(
       found damaged and wrote again, each ``{"index", "file", "problem"}``
       (a list, empty for none; this key is not written to the manifest file).
     """
-    plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
-                 noise_scale, record, physics, randomization)  # fmt: skip
-    return _run(plan, out_dir, False, on_progress, devices, wait_s)[0]
+    job = SimJob.make(scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale,
+                      record, robot, physics, randomization)  # fmt: skip
+    return write_job(job, out_dir, on_progress, devices, wait_s)
+
+
+def write_job(
+    job: SimJob,
+    out_dir,
+    on_progress: Callable[[int, int], None] | None = None,
+    devices: sharding.Devices = None,
+    wait_s: float = data.WAIT_S,
+) -> dict:
+    """Simulates ``job`` into the folder ``out_dir``; the manifest (``generate_dataset``)."""
+    return _run(job, out_dir, False, on_progress, devices, wait_s)[0]
 
 
 def simulate_scenario(
@@ -572,12 +685,23 @@ def simulate_scenario(
       directory's manifest (``in_memory`` True and no chunk list without
       ``out_dir``).
     """
-    plan = _plan(robot, scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip,
-                 noise_scale, record, physics, randomization)  # fmt: skip
-    manifest, arrays = _run(plan, out_dir, True, on_progress, devices, wait_s)
+    job = SimJob.make(scenario, rollouts, seconds, seed, batch, chunk_steps, v_slip, noise_scale,
+                      record, robot, physics, randomization)  # fmt: skip
+    return simulate_job(job, out_dir, on_progress, devices, wait_s)
+
+
+def simulate_job(
+    job: SimJob,
+    out_dir=None,
+    on_progress: Callable[[int, int], None] | None = None,
+    devices: sharding.Devices = None,
+    wait_s: float = data.WAIT_S,
+) -> data.MemoryDataset:
+    """Simulates ``job`` into memory (``simulate_scenario``; with ``out_dir`` also on disk)."""
+    manifest, arrays = _run(job, out_dir, True, on_progress, devices, wait_s)
     name = (
-        f"<{plan.robot.name} {scenario} simulated in memory: seed {plan.seed}, "
-        f"{plan.rollouts} rollouts>"
+        f"<{job.robot.name} {job.scenario} simulated in memory: seed {job.seed}, "
+        f"{job.rollouts} rollouts>"
         if out_dir is None
         else data.describe(out_dir)
     )
@@ -586,6 +710,8 @@ def simulate_scenario(
 
 __all__ = [
     "RECORD_ALL",
+    "SimJob",
+    "Simulation",
     "chunk_share",
     "RECORD_CHOICES",
     "RECORD_DEFAULT",
@@ -593,5 +719,7 @@ __all__ = [
     "generate_dataset",
     "record_fields",
     "robot_of",
+    "simulate_job",
     "simulate_scenario",
+    "write_job",
 ]

@@ -470,10 +470,6 @@ def _jitted(robot):
 
     from jaxslip.model import contact, kinematics
 
-    def feet(q, qd):
-        kin = kinematics.leg_kinematics(robot, q)
-        return kin.foot_pos, kinematics.foot_velocities(robot, q, qd, kin)
-
     def estimate(q, qd, tau, gravity_b, f_min):
         return contact.estimate_contact(robot, q, qd, tau, gravity_b, f_min)
 
@@ -481,7 +477,11 @@ def _jitted(robot):
         contact_b, normal, height, _ = contact.dynamic_contact(robot, params, log)
         return normal, height, contact_b
 
-    return jax.jit(feet), jax.jit(estimate, static_argnames=("f_min",)), jax.jit(dynamic)
+    return (
+        kinematics.jitted_feet_b(robot),
+        jax.jit(estimate, static_argnames=("f_min",)),
+        jax.jit(dynamic),
+    )
 
 
 def _feet_from_joints(arrays: dict, keys: list[str], robot) -> dict[str, np.ndarray]:

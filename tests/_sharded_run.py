@@ -111,8 +111,8 @@ def sweep_checks(res: dict, loaded: dataset.Loaded, train, val, mesh) -> None:
 def cli_runs(out: pathlib.Path, data_dir: pathlib.Path) -> dict:
     """``jaxslip tune`` and ``jaxslip sweep --devices 2`` (the sweep: the "calibrated" case)."""
     tuned = out / "tuned.json"
-    args = ["tune", "--data", str(data_dir), "--out", str(tuned), "--contact", "true",
-            "--steps", "2", "--eval-every", "2", "--batch-rollouts", "3",
+    args = ["tune", "--data", str(data_dir), "--out", str(tuned), "--allow-zero-f1",
+            "--contact", "true", "--steps", "2", "--eval-every", "2", "--batch-rollouts", "3",
             "--devices", "2"]  # fmt: skip
     assert cli.main(args) == 0
     sw = out / "sweep"

@@ -123,9 +123,10 @@ def test_old_dataset_without_gait_and_keys_loads(tmp_path):
                     "valid": 2}],
     }  # fmt: skip
     (tmp_path / data.MANIFEST).write_text(json.dumps(manifest))
-    out = data.load_rollouts(tmp_path)
-    assert sorted(out) == ["q", "rollout_index", "t", "valid"]
+    out = data.load_rollouts(tmp_path)  # with the feet its joints give (data.DERIVED)
+    assert sorted(out) == ["foot_pos_b", "q", "rollout_index", "t", "valid"]
     np.testing.assert_array_equal(out["q"], arrays["q"])
+    assert out["foot_pos_b"].shape == (2, arrays["q"].shape[1], 4, 3)
     # resuming it with the new writer keeps its layout
     w = data.DatasetWriter(tmp_path, HEADER)
     assert w.keys is None  # no keys recorded: the next chunk sets them

@@ -77,7 +77,8 @@ def _missing(folder):
 
 def _other_dataset(folder):
     """A whole, valid chunk of another dataset: same keys, shapes and size, other values."""
-    arrays = data.read_chunk(folder / DAMAGED)
+    with np.load(folder / DAMAGED) as npz:  # as stored (read_chunk widens float16)
+        arrays = {k: npz[k] for k in npz.files}
     arrays["q"] = arrays["q"] + np.float32(1e-3)
     files.atomic_write_bytes(folder / DAMAGED, lambda f: data._save_chunk(f, arrays))
 
@@ -189,14 +190,14 @@ def test_simulate_resume_regenerates_the_damaged_chunk(case, dataset, tmp_path, 
     CORRUPTIONS[case][0](folder)
     message = RESUMES[case]
     kept = (folder / data.chunk_name(0)).stat().st_mtime_ns
-    returned = []  # what generate_dataset returned to the CLI
-    run = generate.generate_dataset
+    returned = []  # what generate.write_job returned to the CLI
+    run = generate.write_job
 
     def recorded(*args, **kwargs):
         returned.append(run(*args, **kwargs))
         return returned[-1]
 
-    monkeypatch.setattr(generate, "generate_dataset", recorded)
+    monkeypatch.setattr(generate, "write_job", recorded)
     assert cli.main(SIMULATE + ["--out", str(folder)]) == 0
     for name, raw in dataset[1].items():
         assert (folder / name).read_bytes() == raw, name  # the same bytes as the first run

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 from frozen.make_frozen import CONFIGS, GPU_TUNED, STRIDE, dataset_logs, synthetic_logs
 
+from jaxslip import data
 from jaxslip.detect import core, focchi, metrics, runtime, thesis
 from jaxslip.tune import dataset, evaluate, sweep, tuner
 from jaxslip.tune import loss as loss_mod
@@ -111,10 +112,30 @@ def test_runtime_batch_and_streaming_equal_frozen(ref, configs, logs, cname, tmp
         np.testing.assert_array_equal(stream, ref[f"log/{name}/{cname}/stream/slip"])
 
 
-@pytest.mark.parametrize("name,contact", [("sim", "estimated"), ("synthetic", "true")])
+def _compact(directory, out):
+    """A copy of a dataset as the compact record stores it (issue 31): without the feet in B
+    (derived from q and qd on reading, ``data.DERIVED``), ``data.STORED_HALF`` as float16."""
+    out.mkdir()
+    half = lambda k, v: v.astype(np.float16) if k in data.STORED_HALF else v  # noqa: E731
+    for src in directory.glob("chunk_*.npz"):
+        with np.load(src) as npz:
+            np.savez(out / src.name, **{k: half(k, npz[k]) for k in npz.files
+                                        if k not in data.DERIVED})  # fmt: skip
+    (out / "manifest.json").write_bytes((directory / "manifest.json").read_bytes())
+    return out
+
+
+@pytest.mark.parametrize("name,contact", [("sim", "estimated"), ("sim_compact", "estimated"),
+                                          ("synthetic", "true")])  # fmt: skip
 def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
+    # float64 sums of float32 inputs: equal to float64 rounding; the compact record's derived
+    # feet differ from the recorded ones in the last float32 bits (flags and metrics equal)
+    rtol64, rtol32 = (1e-6, 1e-6) if name == "sim_compact" else (1e-12, 1e-6)
     if name == "sim":
         directory = SIM
+    elif name == "sim_compact":  # the compact record gives the same flags (issue 31)
+        directory = _compact(SIM, tmp_path / "compact")
+        name = "sim"
     else:
         from _tune_data import write_dataset
 
@@ -181,12 +202,12 @@ def test_dataset_paths_equal_frozen(ref, configs, name, contact, tmp_path):
                               lowpass_cutoff_hz=25.0)  # fmt: skip
     tb = tuner._to_jax(batch)
     cal = tuner.calibrate(det, params, tb)
-    np.testing.assert_allclose(cal.eps_v, r("tuner/eps_v"), rtol=1e-6)
+    np.testing.assert_allclose(cal.eps_v, r("tuner/eps_v"), rtol=rtol32)
     np.testing.assert_allclose(tuner.calibrate_float64(det, params, batch).eps_v,
-                               r("tuner/eps_v64"), rtol=1e-12)  # fmt: skip
+                               r("tuner/eps_v64"), rtol=rtol64)  # fmt: skip
     np.testing.assert_array_equal(loss_mod.hard_flags(det, tb, cal), r("tuner/hard"))
     scale = tuner.signal_scales(det, params, tb)
-    np.testing.assert_allclose(scale, r("tuner/scales"), rtol=2e-6)
+    np.testing.assert_allclose(scale, r("tuner/scales"), rtol=2 * rtol32)
     u = core.to_unconstrained(det, params)
     stance_only = tb._replace(valid=tb.stance)  # the loss before 2026-12-23: true stance only
     for kind in loss_mod.LOSSES:

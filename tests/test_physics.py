@@ -12,6 +12,7 @@ cache), then takes about 45 ms a step.
 
 import copy
 import importlib.util
+import os
 
 import _csim
 import jax
@@ -89,9 +90,8 @@ def test_mjx_model_and_data_are_mjx():
 
 
 def _header(implementation):
-    return generate.header(
-        HYQ, "random", 2, 0.01, 0, 2, 10, 0.05, 1.0, ("q",), physics=implementation
-    )
+    job = generate.SimJob(HYQ, "random", 2, 0.01, 0, 2, 10, 0.05, 1.0, ("q",), implementation)
+    return generate.header(job)
 
 
 def test_physics_is_part_of_a_datasets_identity(tmp_path):
@@ -303,3 +303,15 @@ def test_recorded_torque_is_mujocos_actuator_force(name):
         got = np.asarray(simulate.delivered_torque(model, jnp.asarray(ctrl), index))
         np.testing.assert_array_equal(got, d.actuator_force[index].astype(np.float32))
     assert np.abs(got).max() == pytest.approx(robot.torque_limit_nm.max())
+
+
+def test_deterministic_refuses_warp_and_sets_the_xla_flag(monkeypatch):
+    """--deterministic: XLA's deterministic GPU ops for MJX; MuJoCo Warp has no such mode."""
+    with pytest.raises(InputError, match="--deterministic.*MuJoCo Warp has no deterministic"):
+        physics.set_deterministic("warp")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_thunk_runtime=true")
+    assert not physics.deterministic()
+    physics.set_deterministic("mjx")  # this CPU: its programs are deterministic already
+    assert physics.deterministic()
+    assert os.environ["XLA_FLAGS"].split() == ["--xla_cpu_use_thunk_runtime=true",
+                                               physics.DETERMINISTIC_XLA_FLAG]  # fmt: skip

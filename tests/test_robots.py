@@ -192,7 +192,7 @@ def test_robot_of_a_config_needs_no_mujoco_and_round_trips():
 
 
 def test_manifest_records_the_robot_and_the_loader_reads_it():
-    head = generate.header(GO1, "random", 2, 1.0, 0, 2, 100, 0.05, 1.0, ("q",))
+    head = generate.header(generate.SimJob(GO1, "random", 2, 1.0, 0, 2, 100, 0.05, 1.0, ("q",)))
     assert head["robot"]["name"] == "go1" and head["robot"]["digest"] == GO1.digest
     assert head["labels"]["f_contact_min_n"] == GO1.defaults.label_contact_min_n
     assert (

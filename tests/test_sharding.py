@@ -89,7 +89,8 @@ def test_simulate_same_rollouts_on_two_devices(sharded, tmp_path):
     for k in batch.files:
         if k != "t":
             assert batch[k].shape[0] == 3, k
-            np.testing.assert_array_equal(batch[k], one[k], err_msg=k)
+            stored = batch[k].astype(np.float16) if k in data.STORED_HALF else batch[k]
+            np.testing.assert_array_equal(stored.astype(batch[k].dtype), one[k], err_msg=k)
 
 
 @pytest.mark.slow

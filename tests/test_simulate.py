@@ -289,7 +289,8 @@ def test_dataset_same_seed_same_arrays_and_resume(tmp_path, mx):
     np.testing.assert_array_equal(first["rollout_index"], np.arange(5))
     # the default record: what the readers use, plus the per-rollout keys
     expected = sorted(generate.RECORD_DEFAULT + ("t", "valid", "rollout_index", "gait"))
-    assert sorted(first) == expected == a["keys"]
+    assert a["keys"] == expected  # stored; a reader adds the feet (data.DERIVED)
+    assert sorted(first) == sorted(expected + list(dataset.DERIVED))
     assert a["config"]["record"] == list(generate.record_fields("default"))
     assert a["config"]["physics"]["iterations"] == HYQ.mj_model().opt.iterations
     # the gait of each rollout is recorded, not guessed
@@ -308,13 +309,25 @@ def test_dataset_same_seed_same_arrays_and_resume(tmp_path, mx):
     fewer = dataset.load_rollouts(tmp_path / "b")
     for k in ("q", "slip_label", "foot_mu", "tau", "gait"):
         np.testing.assert_array_equal(fewer[k], first[k][:3], err_msg=k)
+    # --compress and --deterministic: the same arrays; compressed chunks, reproducible bytes
+    job = generate.SimJob.make(**kw, compress=True, deterministic=True)
+    for name in ("c", "d"):
+        m = generate.write_job(job, tmp_path / name)
+        assert m["compression"] == "deflate" and m["config"]["deterministic"]
+    for k, v in dataset.load_rollouts(tmp_path / "c").items():
+        np.testing.assert_array_equal(v, first[k], err_msg=k)
+    chunk = dataset.chunk_name(0)
+    assert (tmp_path / "c" / chunk).stat().st_size < 0.9 * (tmp_path / "a" / chunk).stat().st_size
+    assert (tmp_path / "c" / chunk).read_bytes() == (tmp_path / "d" / chunk).read_bytes()
     manifest = dataset.load_manifest(tmp_path / "a")
     assert manifest["labels"]["v_slip"] == 0.05 and manifest["seed"] == 3
+    assert "compression" not in manifest and "deterministic" not in manifest["config"]
     assert "jax" in manifest["versions"] and manifest["device"]["backend"] == "cpu"
     assert not list((tmp_path / "a").glob("*.tmp"))
     # in memory: the same arrays as the directory, without writing one
     mem = generate.simulate_scenario(**kw)
     assert sorted(mem.arrays) == expected and mem.manifest["in_memory"]
+    first = {k: v for k, v in first.items() if k not in dataset.DERIVED}
     assert mem.manifest["counts"] == manifest["counts"]
     for k in first:
         np.testing.assert_array_equal(mem.arrays[k], first[k], err_msg=k)
@@ -328,9 +341,17 @@ def test_record_all_keeps_every_field_and_the_same_rollouts(tmp_path, mx):
     kw = dict(scenario="random", rollouts=4, seconds=0.5, seed=3, batch=BATCH, chunk_steps=CHUNK)
     full = generate.simulate_scenario(**kw, record="all").arrays
     assert set(simulate.RECORD_FIELDS) < set(full)
-    default = generate.simulate_scenario(**kw).arrays
+    mem = generate.simulate_scenario(**kw)
+    default = mem.arrays
     for k in default:
         np.testing.assert_array_equal(default[k], full[k], err_msg=k)
+    # the default record leaves out the feet in B; a reader derives them from q and qd, the
+    # same float32 numbers the simulator records (data.DERIVED)
+    assert not set(dataset.DERIVED) & set(default)
+    feet = dataset.load_rollouts(mem, list(dataset.DERIVED))
+    for k in dataset.DERIVED:
+        np.testing.assert_array_equal(feet[k], full[k], err_msg=k)
+    assert "q" not in feet  # read to derive them, not returned
     with pytest.raises(InputError, match="--record.*'nope'"):
         generate.record_fields("q,nope")
     assert generate.record_fields("tau, q") == ("q", "tau")

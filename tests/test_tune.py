@@ -420,9 +420,14 @@ def test_windowed_tuning_improves_a_bad_start(synth):
 def test_cli_tune_writes_config_and_report(synth, tmp_path, capsys):
     d, *_ = synth
     out, rep = tmp_path / "tuned.json", tmp_path / "report"
-    rc = cli.main(["tune", "--data", str(d), "--out", str(out), "--report", str(rep),
-                   "--contact", "true", "--steps", "20", "--batch-rollouts", "3",
-                   "--no-grid"])  # fmt: skip
+    args = ["tune", "--data", str(d), "--out", str(out), "--report", str(rep), "--contact",
+            "true", "--steps", "20", "--batch-rollouts", "3", "--no-grid"]  # fmt: skip
+    # the thesis detector finds none of these synthetic slips: refused, nothing written
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "validation F1 is 0 at all 3 checks" in err and "--allow-zero-f1" in err, err
+    assert not out.exists() and not rep.exists()
+    rc = cli.main([*args, "--allow-zero-f1"])
     assert rc == 0, capsys.readouterr().err
     cfg = runtime.load_config(out)
     prov = cfg.provenance
@@ -450,7 +455,7 @@ def test_cli_tune_says_when_the_config_is_its_starting_point(synth, tmp_path, ca
     out = tmp_path / "tuned.json"
     rc = cli.main(["tune", "--data", str(d), "--out", str(out), "--contact", "true",
                    "--steps", "20", "--lr", "1e-9", "--eval-every", "5", "--patience", "2",
-                   "--batch-rollouts", "3"])  # fmt: skip
+                   "--batch-rollouts", "3", "--allow-zero-f1"])  # fmt: skip
     assert rc == 0, capsys.readouterr().err
     printed = capsys.readouterr().out
     assert "unchanged: the config equals its starting point" in printed
@@ -499,7 +504,7 @@ def test_tune_one_gait(synth, tmp_path):
     cfg = tuner.TunerConfig(steps=10, batch_rollouts=2)
     pipeline.tune_dataset(
         str(d), str(tmp_path / "t.json"), config=cfg, contact_source="true", gait="trot",
-        val_fraction=0.3,
+        val_fraction=0.3, allow_zero_f1=True,
     )  # fmt: skip
     prov = runtime.load_config(tmp_path / "t.json").provenance
     trot = set(loaded.rollout_index[loaded.factors["gait"] == "trot"].tolist())

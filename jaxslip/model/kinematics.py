@@ -213,6 +213,30 @@ def foot_velocities(
     return _matvec(jac, qd)
 
 
+def feet_b(robot: Robot, q: jax.Array, qd: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Foot positions and velocities in B from the joints (SPEC §2): x_f^b = fk(q), J(q) q dot.
+
+    What the simulator records as ``foot_pos_b`` / ``foot_vel_b`` (of the measured joints) and
+    what a dataset or log that stores only the joints is read with.
+
+    Args:
+      robot: the robot (static).
+      q: (..., 12) joint angles [rad].
+      qd: (..., 12) joint velocities [rad/s].
+
+    Returns:
+      ((..., 4, 3) foot positions [m], (..., 4, 3) foot velocities [m/s]), in B.
+    """
+    kin = leg_kinematics(robot, q)
+    return kin.foot_pos, foot_velocities(robot, q, qd, kin)
+
+
+@functools.cache
+def jitted_feet_b(robot: Robot):
+    """``feet_b`` of one robot, jit-compiled (built on first use)."""
+    return jax.jit(functools.partial(feet_b, robot))
+
+
 def solve3(a: jax.Array, b: jax.Array) -> jax.Array:
     """Solves a x = b for 3x3 systems in closed form (adjugate / determinant).
 

@@ -86,6 +86,43 @@ def check(physics: str) -> str:
     return physics
 
 
+#: The XLA option that makes a GPU program's results depend only on its inputs (scatter-adds
+#: and reductions in a fixed order, no autotuned nondeterministic kernels; jax#17844, and
+#: jax#27796 for what it costs). XLA's CPU programs are deterministic without it.
+DETERMINISTIC_XLA_FLAG = "--xla_gpu_deterministic_ops=true"
+
+
+def set_deterministic(physics: str) -> None:
+    """Makes this process's GPU programs deterministic, for ``--deterministic`` runs.
+
+    Sets ``DETERMINISTIC_XLA_FLAG`` in ``XLA_FLAGS``, which XLA reads when JAX starts
+    its backends: the command line calls this first thing.
+
+    Raises:
+      InputError: ``physics`` is ``"warp"`` (MuJoCo Warp has no deterministic mode: it
+        gathers each step's contacts with atomics, in an order that changes from run to
+        run), or JAX started its GPU backend before the flag was set.
+    """
+    if physics == "warp":
+        raise InputError("--deterministic", None, "MuJoCo Warp has no deterministic mode (it "
+                         "gathers contacts with atomics, in another order each run); use "
+                         "--physics mjx")  # fmt: skip
+    flags = os.environ.get("XLA_FLAGS", "")
+    if DETERMINISTIC_XLA_FLAG in flags.split():
+        return
+    from jax._src import xla_bridge
+
+    if xla_bridge.backends_are_initialized() and jax.default_backend() != "cpu":
+        raise InputError("--deterministic", None, f"JAX started before {DETERMINISTIC_XLA_FLAG}"
+                         " was set; set XLA_FLAGS before the process starts JAX")  # fmt: skip
+    os.environ["XLA_FLAGS"] = f"{flags} {DETERMINISTIC_XLA_FLAG}".strip()
+
+
+def deterministic() -> bool:
+    """Whether this process runs its programs deterministically (``set_deterministic``)."""
+    return DETERMINISTIC_XLA_FLAG in os.environ.get("XLA_FLAGS", "").split()
+
+
 def implementation_of(x) -> str:
     """``"mjx"`` or ``"warp"``: the implementation of an ``mjx.Model`` or ``mjx.Data``."""
     return "warp" if x.impl == mjx.Impl.WARP else "mjx"

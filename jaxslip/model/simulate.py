@@ -482,15 +482,15 @@ def record(
     )
     if "encoder_resolution_rad" in factors:
         meas = meas._replace(q=randomize.quantize_encoders(meas.q, factors))
-    kin_meas = kinematics.leg_kinematics(robot, meas.q)
+    foot_pos_b, foot_vel_b = kinematics.feet_b(robot, meas.q, meas.qd)
     rec = Record(
         q=meas.q,
         qd=meas.qd,
         tau=meas.tau,
         q_des=raw.q_des,
         qd_des=raw.qd_des,
-        foot_pos_b=kin_meas.foot_pos,
-        foot_vel_b=kinematics.foot_velocities(robot, meas.q, meas.qd, kin_meas),
+        foot_pos_b=foot_pos_b,
+        foot_vel_b=foot_vel_b,
         foot_pos_des_b=raw.foot_pos_des_b,
         foot_vel_des_b=raw.foot_vel_des_b,
         imu_gyro_b=meas.imu_gyro_b,
@@ -527,6 +527,7 @@ def run_chunk(
     n_steps: int,
     v_slip: float = labels.V_SLIP_MPS,
     fields: tuple[str, ...] = RECORD_FIELDS,
+    half: tuple[str, ...] = (),
 ) -> tuple[SimState, dict[str, jax.Array], jax.Array]:
     """``n_steps`` steps of one rollout.
 
@@ -538,6 +539,8 @@ def run_chunk(
       n_steps: steps to run.
       v_slip: label threshold [m/s].
       fields: the ``Record`` fields to return (the others are not computed).
+      half: those of ``fields`` returned as float16 (a dataset's storage,
+        ``jaxslip.data.STORED_HALF``); ``ok`` is judged on the float32 record.
 
     Returns:
       (state, records, ok): records maps each of ``fields`` to its
@@ -552,10 +555,11 @@ def run_chunk(
         rec, ok = jax.vmap(record, in_axes=(None, None, 0, None, None))(
             robot, params.noise, raw, v_slip, params.factors
         )
-    return state, {f: getattr(rec, f) for f in fields}, ok
+    out = {f: getattr(rec, f) for f in fields}
+    return state, {f: v.astype(jnp.float16) if f in half else v for f, v in out.items()}, ok
 
 
-@functools.partial(jax.jit, static_argnames=("robot", "n_steps", "v_slip", "fields"))
+@functools.partial(jax.jit, static_argnames=("robot", "n_steps", "v_slip", "fields", "half"))
 def run_chunk_batch(
     robot: Robot,
     mx: mjx.Model,
@@ -564,14 +568,15 @@ def run_chunk_batch(
     n_steps: int,
     v_slip: float = labels.V_SLIP_MPS,
     fields: tuple[str, ...] = RECORD_FIELDS,
+    half: tuple[str, ...] = (),
 ) -> tuple[SimState, dict[str, jax.Array], jax.Array]:
     """``run_chunk`` vmapped over a leading rollout axis of params and state."""
-    return jax.vmap(run_chunk, in_axes=(None, None, 0, 0, None, None, None))(
-        robot, mx, params, state, n_steps, v_slip, _check_fields(fields)
+    return jax.vmap(run_chunk, in_axes=(None, None, 0, 0, None, None, None, None))(
+        robot, mx, params, state, n_steps, v_slip, _check_fields(fields), tuple(half)
     )
 
 
-_CHUNK_STATIC = ("robot", "n_steps", "v_slip", "fields")
+_CHUNK_STATIC = ("robot", "n_steps", "v_slip", "fields", "half")
 # the same program, compiled with the options MuJoCo Warp wants on a GPU
 _run_chunk_batch_warp_gpu = jax.jit(
     run_chunk_batch.__wrapped__,
@@ -605,6 +610,8 @@ def simulate_batch(
     on_chunk=None,
     devices: sharding.Devices = None,
     fields: tuple[str, ...] = RECORD_FIELDS,
+    to_host: bool = True,
+    half: tuple[str, ...] = (),
 ) -> dict[str, np.ndarray]:
     """Simulates a batch of rollouts for ``n_steps`` steps; returns host arrays.
 
@@ -638,6 +645,10 @@ def simulate_batch(
       devices: device selection (``sharding.rollout_mesh``; default: all
         local devices; MuJoCo Warp: one, ``physics.rollout_devices``).
       fields: the ``Record`` fields to return (default: all of them).
+      to_host: False: the records stay where they were simulated (JAX arrays on the
+        devices, the time chunks joined there), for a consumer on the device
+        (``jaxslip.generate.Simulation``); ``valid`` and ``t`` are host arrays either way.
+      half: fields returned as float16 (``run_chunk``).
 
     Returns:
       dict of (B, n_steps, ...) arrays named as ``Record`` fields, ``valid``
@@ -673,10 +684,13 @@ def simulate_batch(
         if on_chunk is not None:
             on_chunk(stop)
 
+    if not to_host:
+        return _on_device(robot, run, mx, params, state, mesh, n, n_steps, chunk_steps, v_slip,
+                          fields, half, on_chunk)  # fmt: skip
     pending = None
     with concurrent.futures.ThreadPoolExecutor(min(8, os.cpu_count() or 1)) as pool:
         for first in range(0, n_steps, chunk_steps):
-            state, rec, ok = run(robot, mx, params, state, chunk_steps, v_slip, fields)
+            state, rec, ok = run(robot, mx, params, state, chunk_steps, v_slip, fields, half)
             state = sharding.shard_rollouts(state, mesh)
             # start this chunk's copy to the host now, queued before the next chunk's
             # kernels, so that collecting it later does not wait for that chunk
@@ -688,5 +702,27 @@ def simulate_batch(
         if pending is not None:
             collect(pending, pool)
     out["valid"] = ok_all
+    out["t"] = np.arange(n_steps) * robot.timestep_s
+    return out
+
+
+def _on_device(robot, run, mx, params, state, mesh, n, n_steps, chunk_steps, v_slip, fields,
+               half, on_chunk) -> dict:  # fmt: skip
+    """``simulate_batch(to_host=False)``: the time chunks joined on the devices."""
+    parts, ok_all, stops = [], [], []
+    for first in range(0, n_steps, chunk_steps):
+        state, rec, ok = run(robot, mx, params, state, chunk_steps, v_slip, fields, half)
+        state = sharding.shard_rollouts(state, mesh)
+        stops.append(min(first + chunk_steps, n_steps))
+        parts.append({k: v[:, : stops[-1] - first] for k, v in rec.items()})
+        ok_all.append(jnp.all(ok[:, : stops[-1] - first], axis=1))
+        if on_chunk is not None and len(stops) > 1:  # the chunk before is done (this one queued)
+            ok_all[-2].block_until_ready()
+            on_chunk(stops[-2])
+    if on_chunk is not None:
+        ok_all[-1].block_until_ready()
+        on_chunk(stops[-1])
+    out = {k: jnp.concatenate([p[k] for p in parts], axis=1)[:n] for k in parts[0]}
+    out["valid"] = np.asarray(functools.reduce(jnp.logical_and, ok_all))[:n]
     out["t"] = np.arange(n_steps) * robot.timestep_s
     return out

@@ -139,16 +139,7 @@ class Loaded(NamedTuple):
 SHAPES = {k: key.shape for k, key in schema.ALL_KEYS.items()}
 
 
-def robot_of_manifest(manifest: dict, source: str = "dataset") -> robots.Robot:
-    """The robot a dataset was simulated with (its manifest's ``robot``).
-
-    A dataset records the runtime part of its robot (``Robot.to_config``), so
-    reading it needs no MuJoCo; datasets written before robots were recorded
-    are of ``robots.DEFAULT`` (HyQ, the only robot then).
-    """
-    if "robot" in manifest:
-        return robots.from_config(manifest["robot"], source)
-    return robots.load(robots.DEFAULT)
+robot_of_manifest = data.robot_of_manifest
 
 
 #: Largest interval between two stamps, in nominal intervals, that a log may have
@@ -194,7 +185,9 @@ def _check_finite(valid_arrays: dict, source: str) -> None:
     for key, value in valid_arrays.items():
         if key in ("t", "valid", "rollout_index", "gait") or value.dtype == bool:
             continue
-        if not np.isfinite(value).all():
+        finite = np.isfinite(value).all() if isinstance(value, np.ndarray) else (
+            jnp.isfinite(value).all())  # fmt: skip
+        if not finite:
             raise InputError(source, key, "NaN or inf in a valid rollout")
 
 
@@ -239,11 +232,13 @@ def estimate_contact(
 
     Returns:
       (M, T, 4) bool for M = len(rows) (or N); with ``with_ratio``,
-      (contact, (M, T, 4) float32 ratio).
+      (contact, (M, T, 4) float32 ratio). JAX inputs give JAX arrays, on their device.
 
     Raises:
       InputError: NaN or inf in one of the torque inputs of a selected rollout.
     """
+    on_host = isinstance(q, np.ndarray)  # JAX arrays (on the device) stay there
+    host = np.asarray if on_host else (lambda x: x)
     if chunk is None:
         chunk = 4 if jax.default_backend() == "cpu" else 256
     rows = np.arange(q.shape[0]) if rows is None else np.asarray(rows)
@@ -264,14 +259,15 @@ def estimate_contact(
         bad = [k for k, ok in zip(inputs, np.asarray(finite), strict=False) if not ok]  # 4 checked
         if bad:
             raise InputError(source, bad[0], "NaN or inf in a valid rollout")
-        out.append(np.asarray(contact))
+        out.append(host(contact))
         if with_ratio:
-            ratio.append(np.asarray(r_f))
+            ratio.append(host(r_f))
     shape = (len(rows), q.shape[1], 4)
-    contact = np.concatenate(out, axis=0) if out else np.zeros(shape, bool)
+    xp = np if on_host else jnp
+    contact = xp.concatenate(out, axis=0) if out else xp.zeros(shape, bool)
     if not with_ratio:
         return contact
-    return contact, np.concatenate(ratio, axis=0) if ratio else np.zeros(shape, np.float32)
+    return contact, xp.concatenate(ratio, axis=0) if ratio else xp.zeros(shape, np.float32)
 
 
 def _consecutive(rows: np.ndarray) -> bool:
@@ -324,21 +320,22 @@ def rollout_factors(arrays: dict) -> dict[str, np.ndarray]:
     Returns:
       dict of (N,) arrays.
     """
+    xp = np if isinstance(arrays["contact_true"], np.ndarray) else jnp  # on the device: there
     stance = arrays["contact_true"].astype(bool)
-    n_stance = np.maximum(stance.sum(axis=(1, 2)), 1)
-    mu = np.where(stance, arrays["foot_mu"], np.inf)
+    n_stance = xp.maximum(stance.sum(axis=(1, 2)), 1)
+    mu = xp.where(stance, arrays["foot_mu"], np.inf)
     if "gait" in arrays:
         gait = np.asarray(arrays["gait"]).astype(str)
     else:
-        legs = arrays["stance_planned"].sum(-1).mean(-1)
+        legs = np.asarray(arrays["stance_planned"].sum(-1).mean(-1))
         gait = np.where(legs < 3.0, "trot", "crawl")
-    return {
-        "gait": gait,
-        "speed_mps": np.linalg.norm(arrays["base_vel_w"][..., :2], axis=-1).mean(-1),
-        "ice_mu": np.where(np.isfinite(mu.min(axis=(1, 2))), mu.min(axis=(1, 2)), np.nan),
+    factors = {
+        "speed_mps": xp.linalg.norm(arrays["base_vel_w"][..., :2], axis=-1).mean(-1),
+        "ice_mu": xp.where(xp.isfinite(mu.min(axis=(1, 2))), mu.min(axis=(1, 2)), np.nan),
         "ice_fraction": ((arrays["foot_mu"] < 0.3) & stance).sum(axis=(1, 2)) / n_stance,
         "slip_fraction": (arrays["slip_label"] & stance).sum(axis=(1, 2)) / n_stance,
     }
+    return {"gait": gait} | {k: np.asarray(v) for k, v in factors.items()}
 
 
 def from_arrays(
@@ -401,15 +398,16 @@ def from_arrays(
         contact = arrays["contact_true"].astype(bool)
     else:
         contact = arrays["stance_planned"].astype(bool)
-    log = {k: np.asarray(arrays[k], np.float32) for k in inputs if k not in ("contact", RATIO)}
+    xp = np if isinstance(arrays["contact_true"], np.ndarray) else jnp  # JAX arrays stay put
+    log = {k: xp.asarray(arrays[k], np.float32) for k in inputs if k not in ("contact", RATIO)}
     log["contact"] = contact
     if ratio is not None:  # only where contact is estimated from torques (SPEC §3)
         log[RATIO] = ratio
     batch = Batch(
         t=t,
         log=log,
-        stance=np.asarray(arrays["contact_true"], bool),
-        label=np.asarray(arrays["slip_label"], bool),
+        stance=xp.asarray(arrays["contact_true"], bool),
+        label=xp.asarray(arrays["slip_label"], bool),
     )
     return Loaded(
         batch=batch,
@@ -422,6 +420,73 @@ def from_arrays(
         robot=robot,
         contact_f_min=contact_f_min,
     )
+
+
+def concatenate(parts: list[Loaded], manifest: dict, n_invalid: int = 0) -> Loaded:
+    """One ``Loaded`` of the rollouts of several (chunks of one dataset, in order).
+
+    JAX arrays are joined on their device, numpy ones on the host. ``n_invalid``:
+    invalid rollouts of chunks that gave no part (none of their rollouts valid).
+    """
+    first = parts[0]
+
+    def join(xs):
+        return (np if isinstance(xs[0], np.ndarray) else jnp).concatenate(xs, axis=0)
+
+    batch = Batch(
+        t=first.batch.t,
+        log={k: join([p.batch.log[k] for p in parts]) for k in first.batch.log},
+        stance=join([p.batch.stance for p in parts]),
+        label=join([p.batch.label for p in parts]),
+    )
+    return first._replace(
+        batch=batch,
+        rollout_index=np.concatenate([p.rollout_index for p in parts]),
+        n_invalid=n_invalid + sum(p.n_invalid for p in parts),
+        manifest=manifest,
+        factors={k: np.concatenate([p.factors[k] for p in parts]) for k in first.factors},
+        extra={k: join([p.extra[k] for p in parts]) for k in first.extra},
+    )
+
+
+def reduce_simulation(
+    simulation,
+    inputs: Iterable[str],
+    contact_source: str = "estimated",
+    contact_f_min: "float | contact_model.ContactParams | None" = None,
+    extra_keys: tuple[str, ...] = (),
+) -> Loaded:
+    """``load`` of rollouts simulated on the device (``jaxslip.generate.Simulation``).
+
+    Each chunk is reduced where it was simulated to what ``load`` gives (the inputs
+    asked for, the contact estimate, labels, factors; float32 as a dataset holds them):
+    the same ``Loaded`` as ``load`` of the dataset the simulation would write, its
+    arrays JAX arrays on the device. A chunk with no valid rollout gives none.
+
+    Raises:
+      InputError: as ``from_arrays``; no valid rollout in any chunk.
+    """
+    name = str(simulation)
+    keys = _needed(inputs, contact_source, extra_keys)
+    invalid = 0
+
+    def one(arrays, manifest):
+        nonlocal invalid
+        if not np.any(arrays["valid"]):
+            invalid += int(arrays["valid"].shape[0])
+            return None
+        arrays = data.with_derived(arrays, None, manifest, name)
+        return from_arrays(arrays, inputs, contact_source, contact_f_min, extra_keys, manifest,
+                           name)  # fmt: skip
+
+    missing = [k for k in keys if k not in simulation.keys()]
+    if missing:
+        raise InputError(name, missing[0], "not recorded by this simulation (--record)")
+    manifest, parts = simulation.reduce(one)
+    parts = [p for p in parts if p is not None]
+    if not parts:
+        raise InputError(name, "valid", f"no valid rollout among {manifest['rollouts']}")
+    return concatenate(parts, manifest, invalid)
 
 
 def _needed(inputs, contact_source, extra_keys) -> list[str]:

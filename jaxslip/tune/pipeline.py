@@ -10,8 +10,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from jaxslip import data, files, sharding
-from jaxslip.detect import core, registry, runtime
+from jaxslip import data, files, generate, sharding
+from jaxslip.detect import core, metrics, registry, runtime
 from jaxslip.errors import InputError
 from jaxslip.tune import contact as contact_tuner
 from jaxslip.tune import dataset, evaluate, operating, report, sweep, tuner
@@ -37,20 +37,18 @@ def _sanitize(obj):
 
 
 def _load(data_src, inputs, contact_source, f_min, extra_keys=()) -> dataset.Loaded:
-    """A dataset directory, or a ``data.MemoryDataset``, as ``Loaded``."""
+    """A dataset directory, a ``data.MemoryDataset`` or a ``generate.Simulation`` as ``Loaded``."""
+    if isinstance(data_src, generate.Simulation):
+        return dataset.reduce_simulation(data_src, inputs, contact_source, f_min, extra_keys)
     return dataset.load(data_src, inputs, contact_source, f_min, extra_keys)
 
 
 def _available(data_src) -> set[str]:
-    """The arrays a dataset holds (those of its first chunk)."""
-    if isinstance(data_src, data.MemoryDataset):
-        return set(data_src.arrays)
+    """The arrays a dataset gives (``data.available_keys``; none if it cannot be read)."""
+    if isinstance(data_src, generate.Simulation):
+        return data_src.keys()
     try:
-        manifest = data.load_manifest(data_src)
-        if manifest.get("keys"):
-            return set(manifest["keys"])
-        first = manifest["chunks"][0]
-        return set(data.read_chunk(pathlib.Path(data_src) / first["file"], first))
+        return data.available_keys(data_src)
     except (InputError, OSError, ValueError, IndexError, KeyError, TypeError):
         return set()  # loading the dataset reports what is wrong
 
@@ -90,6 +88,7 @@ def tune_dataset(
     operating_point: str = "tuned",
     tune_contact: bool = False,
     contact_config: "contact_tuner.ContactTunerConfig | None" = None,
+    allow_zero_f1: bool = False,
 ) -> dict:
     """Tunes a detector on a dataset, exports the SPEC §12 config, optionally writes the report.
 
@@ -129,6 +128,8 @@ def tune_dataset(
         from ``contact_f_min`` (a ``ContactParams``) or the robot's defaults; the
         detector is then tuned on the tuned estimate, and the config carries it.
       contact_config: the contact tuner's settings (``ContactTunerConfig``).
+      allow_zero_f1: export even when the validation F1 is 0 at every check although the
+        validation rollouts hold slips (``check_found_any``; refused by default).
 
     Several processes (``sharding.initialize``): every process loads the whole
     dataset and runs the same tuning on the job's mesh (``sharding.job_mesh``:
@@ -168,6 +169,8 @@ def tune_dataset(
     loaded = _load(data_dir, inputs, contact_source, contact_f_min, raw)
     loaded = dataset.select_gait(loaded, gait, _name(data_dir))
     contact_f_min, robot = loaded.contact_f_min, loaded.robot
+    if contact_source in ("estimated", "fused"):
+        check_contact(loaded, _name(data_dir))
     n = dataset.n_rollouts(loaded.batch)
     tr, va = dataset.split_rollouts(n, val_fraction, split_seed)
     contact_record = None
@@ -183,6 +186,8 @@ def tune_dataset(
     stage("tuning")
     result = tuner.tune(det, train, val, init, config, on_step=on_step, devices=mesh)
     t_tuned = time.perf_counter()
+    if not allow_zero_f1:
+        check_found_any(result, val, _name(data_dir))
     params = tuner.calibrate_float64(det, result.params, train)
     t_calibrated = time.perf_counter()
     chosen = None
@@ -282,6 +287,54 @@ def tune_dataset(
         if sharding.is_lead():
             report.write_report(report_dir, summary, report.figures(result, comparison))
     return _sanitize(summary)
+
+
+#: Least share of true-stance samples the contact estimate must call contact before a tune
+#: reads the data (``check_contact``): a sane estimate agrees in over 90 % (``jaxslip robot
+#: check`` asks 90 % of its walks); one far below reads torques that are not the robot's.
+MIN_STANCE_AGREEMENT = 0.5
+
+
+def check_contact(loaded: dataset.Loaded, name: str) -> None:
+    """Refuses data whose contact estimate misses most of the true stance (a bad torque record).
+
+    Raises:
+      InputError: the estimate agrees with the true contact in fewer than
+        ``MIN_STANCE_AGREEMENT`` of the stance samples (naming the share and tau's p99).
+    """
+    b = loaded.batch
+    stance, _ = metrics.contact_agreement(b.log["contact"], b.stance)["pooled"]
+    stance = float(stance)
+    if not stance < MIN_STANCE_AGREEMENT:  # NaN (no stance at all) passes: nothing to judge
+        return
+    tau = loaded.extra.get("tau")
+    told = "" if tau is None else f" (|tau| p99 {np.percentile(np.abs(tau), 99):.3g} Nm)"
+    raise InputError(name, "tau", f"the contact estimate from the torques{told} agrees with "
+                     f"the true contact in only {100 * stance:.1f} % of stance samples (at least "
+                     f"{100 * MIN_STANCE_AGREEMENT:g} % expected): the torques recorded are not "
+                     "what the legs carry; nothing tuned")  # fmt: skip
+
+
+def check_found_any(result: tuner.TuneResult, val: dataset.Batch, name: str) -> None:
+    """Refuses to export a tune that found nothing: validation F1 0 at every check.
+
+    Only where the validation rollouts hold labelled slips (F1 is 0 then because the
+    detector flagged none of them, or flagged only outside them); without any there is
+    nothing to find and the config is exported as it is.
+
+    Raises:
+      InputError: validation F1 0 at the start and at every later check.
+    """
+    f1 = result.history.get("val_f1") or []
+    slips = int(np.sum(np.asarray(val.label) & np.asarray(val.stance)))
+    if not f1 or any(v > 0 for v in f1) or slips == 0:
+        return
+    raise InputError(name, None, f"validation F1 is 0 at all {len(f1)} checks (the start "
+                     f"included) although the validation rollouts hold {slips} slipping "
+                     "samples: the detector finds none of them on these data; no config "
+                     "written (look at the data with jaxslip evaluate; --allow-zero-f1 writes "
+                     "it anyway)",
+                     )  # fmt: skip
 
 
 _CONTACT_RAW = ("q", "qd", "tau", "gravity_b")
@@ -393,7 +446,8 @@ def sweep_dataset(
     """Resumable sweep of a detector's hard form on a dataset (``jaxslip sweep``), with heatmaps.
 
     Args:
-      data_dir: dataset directory.
+      data_dir: dataset directory, or a ``data.MemoryDataset`` (``jaxslip sweep --simulate``;
+        a rerun resumes when it simulates the same rollouts).
       out_dir: sweep directory (``sweep.run_sweep``).
       grid: values per scalar field of the detector (fields not given, or
         given as None, take the config's value, or the detector's default).
@@ -432,13 +486,13 @@ def sweep_dataset(
             raise InputError("sweep", driving[0], "cannot sweep a field that sets calibrated "
                              "thresholds with --eps-v-mode config")  # fmt: skip
     f_min = cfg.contact_model if cfg else None
-    loaded = dataset.load(data_dir, core.all_inputs(det), contact_source, f_min)
+    loaded = _load(data_dir, core.all_inputs(det), contact_source, f_min)
     if cfg is not None:
-        runtime.check_dataset_robot(cfg, loaded.robot, str(data_dir), allow_robot_mismatch)
+        runtime.check_dataset_robot(cfg, loaded.robot, _name(data_dir), allow_robot_mismatch)
     g = sweep.parameter_grid(det, base, **values)
     bins = sweep.factor_bins(loaded.factors, factors)
     identity = {
-        "data": str(pathlib.Path(data_dir).resolve()),
+        "data": data.source_identity(data_dir),
         "rollouts": loaded.rollout_index.tolist(),
         "contact_source": contact_source,
         "config": str(config_path) if config_path else None,
