@@ -80,7 +80,8 @@ _DERIVE_ROLLOUTS = 128  # rollouts whose feet are computed at once (bounded memo
 #: those whose rounding to float16 changes no flag, count or metric of the frozen tests,
 #: each alone and all together (with the derived feet); the rest stay float32 (q, qd,
 #: foot_pos_des_b, base_quat_w change flags in float16, foot_vel_des_b a calibrated sweep's
-#: counts; every series changes some flags in bfloat16). BENCHMARKS.md "Dataset bytes".
+#: counts; bfloat16 changes flags for 8 of the 13 series, tau's among them).
+#: BENCHMARKS.md, "The data path (issue 31)".
 STORED_HALF = ("tau", "gravity_b", "imu_gyro_b", "imu_acc_b", "base_vel_w", "foot_mu")
 
 
@@ -91,7 +92,7 @@ def widen(arrays: dict) -> dict:
 
 #: How ``DatasetWriter(compress=True)`` stores chunks (the manifest's ``compression``).
 #: Sensor noise leaves float32 series little to take: 22 % smaller at 21 MB/s per core
-#: (BENCHMARKS.md, "Dataset bytes").
+#: (BENCHMARKS.md, "The data path (issue 31)").
 COMPRESSION = "deflate"
 WAIT_S = 1800.0  # several processes: longest wait for another process's next chunk [s]
 DIGEST = "sha256"  # the hashlib algorithm of a chunk entry's checksum (the entry's key)

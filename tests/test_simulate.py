@@ -393,6 +393,21 @@ def test_cli_tune_simulates_in_process(tmp_path, capsys):
     cfg = __import__("json").loads(out.read_text())
     assert cfg["provenance"]["data"]["scenario"] == "random"
     assert dataset.load_manifest(tmp_path / "d")["complete"]
+    # evaluate and sweep --simulate: the same rollouts reduced on the device, the same results
+    sim = ["--simulate", "random", "--rollouts", "4", "--seconds", "0.5", "--sim-seed", "3",
+           "--sim-batch", "4"]  # fmt: skip
+    for src, name in ((sim, "sim"), (["--data", str(tmp_path / "d")], "data")):
+        assert cli.main(["evaluate", "--config", str(out), *src, "--contact", "true",
+                         "--json", str(tmp_path / f"{name}.json")]) == 0  # fmt: skip
+        assert cli.main(["sweep", *src, "--out", str(tmp_path / f"sweep_{name}"), "--margin",
+                         "0.1,0.3", "--contact", "true"]) == 0  # fmt: skip
+    read = lambda f: __import__("json").loads((tmp_path / f).read_text())  # noqa: E731
+    a, b = read("sim.json"), read("data.json")
+    assert a["data"].startswith("<hyq random simulated on the device") and a["n_rollouts"] == 4
+    assert {k: v for k, v in a.items() if k != "data"} == {k: v for k, v in b.items()
+                                                            if k != "data"}  # fmt: skip
+    csv = [(tmp_path / f"sweep_{n}" / "results.csv").read_text() for n in ("sim", "data")]
+    assert csv[0] == csv[1]
     with pytest.raises(SystemExit) as err:  # --simulate and --data exclude each other
         cli.main(["tune", "--simulate", "random", "--data", "x", "--out", str(out)])
     assert err.value.code == 2
