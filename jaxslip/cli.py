@@ -430,7 +430,7 @@ def _add_devices(p: argparse.ArgumentParser) -> None:
 
 
 def _add_source(p: argparse.ArgumentParser, rollouts: int) -> None:
-    """--data DIR or --simulate SCENARIO, and the flags of the simulation (``_simulated``)."""
+    """--data DIR or --simulate SCENARIO, and the simulation's flags (``_simulate_in_process``)."""
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", metavar="DIR", help="dataset (jaxslip simulate)")
     src.add_argument(
@@ -799,7 +799,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     """``jaxslip tune``: tunes on a dataset, writes the config (and the report)."""
     from tqdm import tqdm
 
-    from jaxslip import files
+    from jaxslip import files, generate
     from jaxslip.tune import pipeline
 
     config = tuner_config(args)
@@ -817,8 +817,6 @@ def _cmd_tune(args: argparse.Namespace) -> int:
                    [args.data], robot=args.robot if args.simulate else None)  # fmt: skip
     t0 = time.perf_counter()
     source = _source(args, process)
-    from jaxslip import generate
-
     on_device = isinstance(source, generate.Simulation)  # simulated as the tune reads it
     sim_s = None if args.simulate is None or on_device else time.perf_counter() - t0
     what = ("tunes on every training rollout (each process loads them all); the minibatches, "

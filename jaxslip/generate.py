@@ -349,10 +349,13 @@ def _log_factors(plan: SimJob, arrays: dict, factors: dict, count: int) -> dict:
     Per rollout: ``factor_<name>`` (N,) (directions ``factor_<name>_dir``), the
     IMU's delay and bias random walks (``sensors.imu_degrade``); per dataset:
     the log's clock (``sensors.log_clock``: rate, jitter, dropped samples),
-    which keeps a subset of the time rows and stamps them.
+    which keeps a subset of the time rows and stamps them. The IMU's degradation adds in
+    float32 (``data.widen``), then the series go back to their stored dtypes.
     """
     factors = {k: np.asarray(v)[:count] for k, v in factors.items()}
-    arrays = sensors.imu_degrade(arrays, factors, plan.robot.timestep_s, plan.seed)
+    stored = {k: v.dtype for k, v in arrays.items()}
+    arrays = sensors.imu_degrade(data.widen(arrays), factors, plan.robot.timestep_s, plan.seed)
+    arrays = {k: v.astype(stored[k]) if stored[k] == np.float16 else v for k, v in arrays.items()}
     arrays.update(randomize.host_factors(factors))
     rand = plan.randomization
     clock = [rand.dataset_value(n) for n in ("log_rate_hz", "timestamp_jitter_s", "drop_rate")]

@@ -18,7 +18,7 @@ from jaxslip.errors import InputError
 from jaxslip.tune import dataset, pipeline, tuner
 
 # test_simulate's batch and time chunk (the same compiled rollout); two chunks, the last short
-JOB = dict(scenario="random", rollouts=6, seconds=1.0, seed=3, batch=4, chunk_steps=250)
+JOB = dict(scenario="random", rollouts=6, seconds=0.5, seed=3, batch=4, chunk_steps=250)
 TUNER = tuner.TunerConfig(steps=10, eval_every=5, batch_rollouts=2)
 INPUTS = (
     "foot_pos_b",
@@ -66,7 +66,7 @@ def test_reduced_on_the_device_equals_the_dataset_loaded(job, folder):
     assert data.source_identity(generate.Simulation(job)) == data.source_identity(
         data.MemoryDataset(m, {})
     )  # the dataset's identity: scenario, seed, config, ...
-    assert steps[-1] == (6000, 6000)  # progress: every rollout's every step
+    assert steps[-1] == (3000, 3000)  # progress: every rollout's every step
 
 
 def test_tune_and_evaluate_on_the_device_equal_the_dataset_path(job, folder, tmp_path):

@@ -112,7 +112,8 @@ class Loaded(NamedTuple):
     """A dataset ready for tuning or evaluation.
 
     Attributes:
-      batch: the valid rollouts as a ``Batch`` of numpy arrays.
+      batch: the valid rollouts as a ``Batch`` of numpy arrays (of JAX arrays on the
+        device from ``reduce_simulation``).
       rollout_index: (N,) dataset indices of the valid rollouts.
       n_invalid: number of invalid rollouts dropped.
       manifest: the dataset's manifest.
@@ -185,9 +186,7 @@ def _check_finite(valid_arrays: dict, source: str) -> None:
     for key, value in valid_arrays.items():
         if key in ("t", "valid", "rollout_index", "gait") or value.dtype == bool:
             continue
-        finite = np.isfinite(value).all() if isinstance(value, np.ndarray) else (
-            jnp.isfinite(value).all())  # fmt: skip
-        if not finite:
+        if not _xp(value).isfinite(value).all():
             raise InputError(source, key, "NaN or inf in a valid rollout")
 
 
@@ -237,8 +236,8 @@ def estimate_contact(
     Raises:
       InputError: NaN or inf in one of the torque inputs of a selected rollout.
     """
-    on_host = isinstance(q, np.ndarray)  # JAX arrays (on the device) stay there
-    host = np.asarray if on_host else (lambda x: x)
+    xp = _xp(q)  # JAX arrays (on the device) stay there
+    host = np.asarray if xp is np else (lambda x: x)
     if chunk is None:
         chunk = 4 if jax.default_backend() == "cpu" else 256
     rows = np.arange(q.shape[0]) if rows is None else np.asarray(rows)
@@ -263,11 +262,15 @@ def estimate_contact(
         if with_ratio:
             ratio.append(host(r_f))
     shape = (len(rows), q.shape[1], 4)
-    xp = np if on_host else jnp
     contact = xp.concatenate(out, axis=0) if out else xp.zeros(shape, bool)
     if not with_ratio:
         return contact
     return contact, xp.concatenate(ratio, axis=0) if ratio else xp.zeros(shape, np.float32)
+
+
+def _xp(x):
+    """The array module of ``x``: ``numpy`` (host) or ``jax.numpy`` (it stays on its device)."""
+    return np if isinstance(x, np.ndarray) else jnp
 
 
 def _consecutive(rows: np.ndarray) -> bool:
@@ -320,7 +323,7 @@ def rollout_factors(arrays: dict) -> dict[str, np.ndarray]:
     Returns:
       dict of (N,) arrays.
     """
-    xp = np if isinstance(arrays["contact_true"], np.ndarray) else jnp  # on the device: there
+    xp = _xp(arrays["contact_true"])  # on the device: computed there
     stance = arrays["contact_true"].astype(bool)
     n_stance = xp.maximum(stance.sum(axis=(1, 2)), 1)
     mu = xp.where(stance, arrays["foot_mu"], np.inf)
@@ -398,7 +401,7 @@ def from_arrays(
         contact = arrays["contact_true"].astype(bool)
     else:
         contact = arrays["stance_planned"].astype(bool)
-    xp = np if isinstance(arrays["contact_true"], np.ndarray) else jnp  # JAX arrays stay put
+    xp = _xp(arrays["contact_true"])  # JAX arrays stay on their device
     log = {k: xp.asarray(arrays[k], np.float32) for k in inputs if k not in ("contact", RATIO)}
     log["contact"] = contact
     if ratio is not None:  # only where contact is estimated from torques (SPEC §3)
@@ -431,7 +434,7 @@ def concatenate(parts: list[Loaded], manifest: dict, n_invalid: int = 0) -> Load
     first = parts[0]
 
     def join(xs):
-        return (np if isinstance(xs[0], np.ndarray) else jnp).concatenate(xs, axis=0)
+        return _xp(xs[0]).concatenate(xs, axis=0)
 
     batch = Batch(
         t=first.batch.t,
