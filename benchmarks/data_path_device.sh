@@ -1,7 +1,7 @@
 #!/bin/bash
 # Issue 31 on the GPU: the data path at the GPU's pace. Six device calls on one warm machine,
-# from the repo root (the wheels travel as in benchmarks/warp_tau_device.sh, whose stages 1-4
-# this script runs first: carried parts .whl, .wp1..4; read its header):
+# from the repo root (stages 1-4 run benchmarks/warp_tau_device.sh's, whose packages are
+# benchmarks/device_setup.sh's: carried .whl, .wp1..4):
 #
 #   run(carry=[".whl", ".wp1"], command="bash benchmarks/data_path_device.sh 1")
 #   run(carry=[".wp2"], command="bash benchmarks/data_path_device.sh 2")

@@ -8,6 +8,7 @@ Python loop, with each foot's friction set from the patch map exactly as
 """
 
 import jax
+import jax.numpy as jnp
 import mujoco
 
 from jaxslip import robots
@@ -70,3 +71,22 @@ def tiled_model(ground_mu, ice_tiles, extent=4.0, tile=0.25):
 
 def tile_index(x, y, extent=4.0, tile=0.25):
     return int((x + extent) // tile), int((y + extent) // tile)
+
+
+def limp(params):
+    """``params`` with a controller that holds nothing up (no joint stiffness, no trunk
+    control): the robot collapses (a rollout to mark invalid)."""
+    ctrl = params.ctrl
+    return params._replace(
+        ctrl=ctrl._replace(
+            kp_joint=jnp.float32(0.0),
+            kd_joint=jnp.float32(0.5),
+            kp_joint_stance=jnp.float32(0.0),
+            kd_joint_stance=jnp.float32(0.5),
+            mass_kg=jnp.float32(0.0),
+            kp_height=jnp.float32(0.0),
+            kd_height=jnp.float32(0.0),
+            kp_attitude=jnp.float32(0.0),
+            kd_angvel=jnp.float32(0.0),
+        )
+    )

@@ -8,6 +8,7 @@ The MJX rollout has ``tests/test_simulate.py``'s shapes (batch 4, 250-step chunk
 record field): one compile for both files.
 """
 
+import _csim
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -167,20 +168,7 @@ def test_c_closed_loop_and_mjx_give_statistics_the_rule_compares(rollouts):
 
 def test_c_closed_loop_stops_at_a_fall_and_refuses_factors(rollouts):
     params = jax.tree.map(lambda x: x[0], rollouts[0])
-    ctrl = params.ctrl
-    limp = params._replace(
-        ctrl=ctrl._replace(
-            kp_joint=jnp.float32(0.0),
-            kd_joint=jnp.float32(0.5),
-            kp_joint_stance=jnp.float32(0.0),
-            kd_joint_stance=jnp.float32(0.5),
-            mass_kg=jnp.float32(0.0),
-            kp_height=jnp.float32(0.0),
-            kd_height=jnp.float32(0.0),
-            kp_attitude=jnp.float32(0.0),
-            kd_angvel=jnp.float32(0.0),
-        )
-    )
+    limp = _csim.limp(params)
     out = csim.closed_loop(HYQ, limp, N_STEPS, stop_when_fallen=True)
     assert not out["valid"] and out["ok"].size < N_STEPS and not out["ok"][-1]
     assert out["ok"][:-1].all() and out["slip_label"].shape == (out["ok"].size, 4)

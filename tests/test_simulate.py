@@ -45,19 +45,7 @@ def batch_run(mx):
     crawl_one = _csim.unbatch(scenarios.rollout_params(HYQ, "crawl-one", 0, np.array([0])))
     trot_multi = _csim.unbatch(scenarios.rollout_params(HYQ, "trot-multi", 0, np.array([0])))
     trot_flat = _csim.unbatch(scenarios.uniform_ground(HYQ, "trot", 0.3, 0.9))
-    limp = trot_flat._replace(
-        ctrl=trot_flat.ctrl._replace(
-            kp_joint=jnp.float32(0.0),
-            kd_joint=jnp.float32(0.5),
-            kp_joint_stance=jnp.float32(0.0),
-            kd_joint_stance=jnp.float32(0.5),
-            mass_kg=jnp.float32(0.0),
-            kp_height=jnp.float32(0.0),
-            kd_height=jnp.float32(0.0),
-            kp_attitude=jnp.float32(0.0),
-            kd_angvel=jnp.float32(0.0),
-        )
-    )
+    limp = _csim.limp(trot_flat)
     params = _stack(crawl_one, trot_multi, trot_flat, limp)
     keys = scenarios.sim_keys(0, np.arange(BATCH))
     out = simulate.simulate_batch(HYQ, mx, params, keys, N_STEPS, chunk_steps=CHUNK)
