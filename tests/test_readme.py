@@ -23,10 +23,10 @@ def test_ci_runs_exactly_the_readme_test_command():
 
 
 def test_cli_scenario_list_matches_library():
-    from jaxslip import cli
+    from jaxslip.cli import _args
     from jaxslip.model import scenarios
 
-    assert cli._scenario_names() == scenarios.SCENARIOS
+    assert _args.scenario_names() == scenarios.SCENARIOS
 
 
 def test_readme_protocol_example_runs(tmp_path, monkeypatch):
