@@ -8,16 +8,19 @@ import numpy as np
 import pytest
 from _detect_data import synthetic_log, with_imu
 
-from jaxslip import cli, configs
+from jaxslip import cli, configs, robots
 from jaxslip.detect import runtime
 from jaxslip.errors import InputError
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
+#: The shipped configs (one per shipped robot) and how an error lists them.
+SHIPPED = configs.shipped()
+LISTED = f"shipped: {', '.join(SHIPPED)}"
 
 
 def test_shipped_configs_are_the_robots_estimators_with_provenance():
-    assert configs.shipped() == ("go1", "hyq")
-    for name in configs.shipped():
+    assert SHIPPED and SHIPPED == robots.shipped()  # one shipped config per shipped robot
+    for name in SHIPPED:
         cfg = runtime.load_config(name)
         assert cfg.detector == "estimator" and cfg.robot.name == name
         prov = cfg.provenance
@@ -43,32 +46,34 @@ def test_shipped_configs_are_the_robots_estimators_with_provenance():
 
 
 def test_unknown_name_lists_the_shipped_configs(tmp_path, capsys, monkeypatch):
-    with pytest.raises(InputError, match=r"nope: cannot read config: .*\(shipped: go1, hyq\)"):
+    with pytest.raises(InputError, match=rf"nope: cannot read config: .*\({LISTED}\)"):
         runtime.load_config("nope")
     rc = cli.main(["detect", "--config", "nope", "log.npz", "--out", str(tmp_path / "o.npz")])
     err = capsys.readouterr().err
-    assert rc == 2 and "shipped: go1, hyq" in err and "Traceback" not in err
-    rc = cli.main(["export", "--cpp", "hyq.json", "--out", str(tmp_path / "cpp")])
-    assert rc == 2 and "shipped: go1, hyq" in capsys.readouterr().err
-    # an existing file of a shipped config's name wins
+    assert rc == 2 and LISTED in err and "Traceback" not in err
+    rc = cli.main(["export", "--cpp", f"{SHIPPED[0]}.json", "--out", str(tmp_path / "cpp")])
+    assert rc == 2 and LISTED in capsys.readouterr().err
+    # an existing file of a shipped config's name wins (another robot's config in it)
+    first, other = SHIPPED[0], SHIPPED[-1]
     monkeypatch.chdir(tmp_path)
-    obj = runtime.load_config("go1").to_json()
-    pathlib.Path("hyq").write_text(json.dumps(obj))
-    assert runtime.load_config("hyq").robot.name == "go1"
+    obj = runtime.load_config(other).to_json()
+    pathlib.Path(first).write_text(json.dumps(obj))
+    assert runtime.load_config(first).robot.name == other
 
 
-def test_cli_detect_and_export_take_a_shipped_name(tmp_path, capsys):
+@pytest.mark.parametrize("name", SHIPPED)
+def test_cli_detect_and_export_take_a_shipped_name(tmp_path, capsys, name):
     rng = np.random.default_rng(3)
     log = with_imu(synthetic_log(rng, n=600, slip=(200, 400)), rng)
     keys = ("t", "contact", "foot_pos_b", "foot_vel_b", "imu_gyro_b", "imu_acc_b", "gravity_b")
     np.savez(tmp_path / "log.npz", **{k: log[k] for k in keys})
-    rc = cli.main(["detect", "--config", "hyq", str(tmp_path / "log.npz"),
+    rc = cli.main(["detect", "--config", name, str(tmp_path / "log.npz"),
                    "--out", str(tmp_path / "out.npz")])  # fmt: skip
     assert rc == 0, capsys.readouterr().err
     with np.load(tmp_path / "out.npz") as out:
         assert out["slip"].shape == (600, 4) and out["slip"].any()
-    rc = cli.main(["export", "--cpp", "go1", "--out", str(tmp_path / "cpp")])
+    rc = cli.main(["export", "--cpp", name, "--out", str(tmp_path / "cpp")])
     assert rc == 0, capsys.readouterr().err
     header = (tmp_path / "cpp" / "jaxslip_detector.hpp").read_text()
-    phi = float(runtime.load_config("go1").params.flag_contact_fraction)
+    phi = float(runtime.load_config(name).params.flag_contact_fraction)
     assert f"/* flag_gate */ {'true' if phi < 1 else 'false'}" in header

@@ -18,7 +18,7 @@ import pytest
 
 from jaxslip import cli, robots
 from jaxslip.errors import InputError
-from jaxslip.robots import robot as robot_mod
+from jaxslip.robots import spec as robot_mod
 
 SHIPPED = robot_mod.SHIPPED_DIR
 DELETE = object()  # an edit's value: remove the key

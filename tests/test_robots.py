@@ -16,7 +16,7 @@ import pytest
 
 from jaxslip import cli, generate, robot_check, robots
 from jaxslip.errors import InputError
-from jaxslip.robots import robot as robot_mod
+from jaxslip.robots import spec as robot_mod
 from jaxslip.tune import dataset
 
 HYQ = robots.load("hyq")

@@ -261,7 +261,7 @@ def check_outputs(outputs, inputs=(), configs=(), robot=None) -> None:
     """
     from jaxslip import configs as shipped_configs
     from jaxslip import files
-    from jaxslip.robots import robot as robot_spec
+    from jaxslip.robots import spec as robot_spec
 
     named = []
     for name in configs:
