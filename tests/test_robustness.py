@@ -1,29 +1,37 @@
-"""experiments/robustness.py end to end on a tiny set (issue 22): one compile, two sets."""
+"""experiments/robustness.py end to end on a tiny set (issue 22): one compile, two sets.
+
+The experiment runs as its own process, as a user runs it (``python experiments/robustness.py``),
+without the test run's persistent compilation cache: twice (of about four CI runs, 2026-12-23/24)
+the pytest worker running it in-process died of a segmentation fault inside jaxlib, in
+``executable.serialize()`` while JAX wrote this program to that cache (``compilation_cache.
+put_executable_and_time``), never when run alone. A script enables no cache, so nothing is
+serialized, and a crash there would fail this test, not kill the worker.
+"""
 
 import json
+import os
 import pathlib
+import subprocess
 import sys
 
 import numpy as np
 
 from jaxslip import data
+from jaxslip.compile_cache import CACHE_ENV
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "experiments/results/cpu_estimator_grid/tuned48_tied.json"
+NO_CACHE = {**os.environ, CACHE_ENV: "off"}
 
 
 def test_robustness_matrix_runs(tmp_path):
-    sys.path.insert(0, str(ROOT / "experiments"))
-    try:
-        import robustness
-    finally:
-        sys.path.pop(0)
     out = tmp_path / "rob"
-    rc = robustness.main([
-        "--config", f"tied={CONFIG}", "--rollouts", "2", "--seconds", "1.0", "--batch", "2",
-        "--levels", "target", "--only", "log_rate_hz", "--out", str(out),
-    ])  # fmt: skip
-    assert rc == 0
+    run = subprocess.run([
+        sys.executable, str(ROOT / "experiments/robustness.py"), "--config", f"tied={CONFIG}",
+        "--rollouts", "2", "--seconds", "1.0", "--batch", "2", "--levels", "target",
+        "--only", "log_rate_hz", "--out", str(out),
+    ], capture_output=True, text=True, timeout=900, env=NO_CACHE)  # fmt: skip
+    assert run.returncode == 0, run.stdout + run.stderr
     result = json.loads((out / "robustness.json").read_text())
     row = result["table"]["tied"]
     assert list(row) == ["unshifted", "log_rate_hz=500"]
