@@ -73,7 +73,7 @@ def _worker_init(robot_name: str, warm_params, n_steps: int) -> None:
         flags += " --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
     os.environ["XLA_FLAGS"] = flags.strip()
     from jaxslip import compile_cache, robots
-    from jaxslip.model import csim
+    from jaxslip import referee as csim
 
     compile_cache.enable()
     robot = _WORKER["robot"] = robots.load(robot_name)
@@ -115,7 +115,7 @@ def c_name(robot, c_solver) -> str:
 
 def _c_rollout(params, n_steps: int, c_solver) -> dict:
     """One rollout in the C closed loop (a worker's task): its label counts."""
-    from jaxslip.model import csim
+    from jaxslip import referee as csim
 
     robot = _WORKER["robot"]
     t0 = time.perf_counter()
@@ -137,7 +137,8 @@ def _c_rollout(params, n_steps: int, c_solver) -> dict:
 def pick_rollouts(robot, scenario: str, seed: int, per_gait: int, seconds: float) -> np.ndarray:
     """Rollout indices of ``scenario``: ``random``, the first ``per_gait`` of each gait."""
     from jaxslip import generate
-    from jaxslip.model import csim, scenarios
+    from jaxslip import referee as csim
+    from jaxslip.model import scenarios
 
     if scenario != "random":
         return np.arange(per_gait)
@@ -159,7 +160,8 @@ def run_candidate(robot, physics, model, params, keys, n_steps, chunk_steps, bat
     import jax
     import jax.numpy as jnp
 
-    from jaxslip.model import csim, simulate
+    from jaxslip import referee as csim
+    from jaxslip.model import simulate
 
     mx = simulate.make_model(robot, model, physics=physics)
     n = int(keys.shape[0])
@@ -185,7 +187,7 @@ def run_candidate(robot, physics, model, params, keys, n_steps, chunk_steps, bat
 
 def _paired(cand: dict, ref: dict, gaits: np.ndarray) -> dict:
     """Per gait: rollouts with the same valid flag, mean |events difference| per leg."""
-    from jaxslip.model import csim
+    from jaxslip import referee as csim
 
     out = {}
     for g in csim.GAITS:
@@ -239,8 +241,9 @@ def main(argv=None) -> int:
     import jax
 
     from jaxslip import data, generate, robots
-    from jaxslip.model import csim, scenarios
+    from jaxslip import referee as csim
     from jaxslip.model import physics as phys
+    from jaxslip.model import scenarios
 
     tol = csim.TOLERANCE if args.tol is None else args.tol
     valid_pp = csim.VALID_PP if args.valid_pp is None else args.valid_pp
@@ -379,7 +382,7 @@ def _r(x, ci=None) -> str:
 
 def print_table(result: dict) -> None:
     """The verdict table: per candidate, gait and leg, C's value, the candidate's, ratio [CI]."""
-    from jaxslip.model import csim
+    from jaxslip import referee as csim
 
     ref = result["referee"]
     print(f"\nreferee: {ref['name']} (tolerance {ref['solver']['tolerance']:g}), "

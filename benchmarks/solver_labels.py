@@ -20,7 +20,7 @@ import json
 
 import numpy as np
 
-from jaxslip.model import csim
+from jaxslip import referee as csim
 
 
 def main():

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from jaxslip import generate, robots
-from jaxslip.model import csim, scenarios, simulate
+from jaxslip import referee as csim
+from jaxslip.model import scenarios, simulate
 
 HYQ = robots.load("hyq")
 BATCH, CHUNK = 4, 250  # test_simulate.py's

@@ -31,7 +31,8 @@ import numpy as np
 from jax import lax
 
 from jaxslip.model.kinematics import solve3
-from jaxslip.robots.robot import Chain, Robot
+from jaxslip.model.leg_dynamics import chain_arrays, leg_terms
+from jaxslip.robots.robot import Robot
 
 __all__ = [
     "ContactParams",
@@ -53,88 +54,6 @@ GRAVITY_DIRECTION_LEVEL = (0.0, 0.0, -1.0)
 _RCOND = 1e-3
 
 
-def _chain(robot: Robot, dtype) -> Chain:
-    """The robot's chain as arrays of dtype, legs on the leading axis."""
-    return Chain(*(jnp.asarray(x, dtype) for x in robot.chain))
-
-
-def _rotation(axis: jax.Array, angle: jax.Array) -> jax.Array:
-    """Rotation (3, 3) about a unit axis by angle [rad] (Rodrigues)."""
-    eye = jnp.eye(3, dtype=axis.dtype)
-    skew = jnp.cross(axis, eye).T  # skew @ v = axis x v
-    s, c = jnp.sin(angle), jnp.cos(angle)
-    return c * eye + s * skew + (1.0 - c) * jnp.outer(axis, axis)
-
-
-def _leg_terms(
-    q_leg: jax.Array,
-    qd_leg: jax.Array,
-    gravity_b: jax.Array,
-    leg: Chain,
-    qdd_leg: jax.Array | None = None,
-) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Inverse-dynamics torques, foot Jacobian and foot of one leg, trunk fixed, in B.
-
-    A recursive Newton-Euler pass over the 3-link chain; gravity enters as an
-    upward acceleration -g of the base. (With the trunk's IMU instead — specific
-    force for -g, the gyro as the base's angular velocity — the contact estimate
-    agreed with true contact no better on HyQ and Go1 rollouts, 2026-12-23, so the
-    trunk stays fixed.)
-
-    Args:
-      q_leg: (3,) joint angles HAA, HFE, KFE [rad].
-      qd_leg: (3,) joint velocities [rad/s].
-      gravity_b: (3,) gravitational acceleration in B [m/s^2], or minus the
-        trunk's specific force.
-      leg: one leg's slice of ``robot.chain`` (no leading leg axis).
-      qdd_leg: (3,) joint accelerations [rad/s^2]; None: zero (quasi-static, SPEC §3).
-
-    Returns:
-      (tau (3,) [Nm], J (3, 3) [m/rad], foot (3,) [m]): M(q) qdd + h(q, qd) of
-      the links (no armature), the torques that give the leg the acceleration
-      qdd; the foot Jacobian d x_f^b / d q_leg; the foot position x_f^b.
-    """
-    cross = jnp.cross
-    dtype = q_leg.dtype
-    rot = jnp.eye(3, dtype=dtype)
-    origin = jnp.zeros(3, dtype=dtype)
-    omega = jnp.zeros(3, dtype=dtype)
-    omega_dot = jnp.zeros(3, dtype=dtype)
-    acc = -gravity_b  # linear acceleration of the current link's origin
-    links = []
-    for k in range(3):  # forward pass: link velocities and accelerations
-        r = rot @ leg.body_pos[k]  # origin of link k, fixed in link k-1
-        acc = acc + cross(omega_dot, r) + cross(omega, cross(omega, r))
-        origin = origin + r
-        rot = rot @ leg.body_rot[k] @ _rotation(leg.joint_axis[k], q_leg[k])
-        axis = rot @ leg.joint_axis[k]
-        omega_rel = axis * qd_leg[k]
-        omega_dot = omega_dot + cross(omega, omega_rel)
-        if qdd_leg is not None:
-            omega_dot = omega_dot + axis * qdd_leg[k]
-        omega = omega + omega_rel
-        com = rot @ leg.com[k]  # from the link origin
-        acc_com = acc + cross(omega_dot, com) + cross(omega, cross(omega, com))
-        inertia = rot @ leg.inertia[k] @ rot.T
-        force = leg.mass[k] * acc_com
-        torque = inertia @ omega_dot + cross(omega, inertia @ omega)  # about the COM
-        links.append((origin, axis, com, force, torque))
-
-    foot = origin + rot @ leg.foot_pos
-    tau, jac_cols = [None] * 3, [None] * 3
-    f_child = jnp.zeros(3, dtype=dtype)
-    n_child = jnp.zeros(3, dtype=dtype)
-    p_child = origin
-    for k in (2, 1, 0):  # backward pass: wrench through joint k, about its origin
-        origin, axis, com, force, torque = links[k]
-        n_child = torque + cross(com, force) + n_child + cross(p_child - origin, f_child)
-        f_child = force + f_child
-        p_child = origin
-        tau[k] = axis @ n_child
-        jac_cols[k] = cross(axis, foot - origin)  # revolute joint
-    return jnp.stack(tau), jnp.stack(jac_cols, axis=-1), foot
-
-
 def _prepare(robot: Robot, q, qd, gravity_b):
     """Casts inputs to q's dtype, broadcasts them and flattens the batch."""
     q = jnp.asarray(q)
@@ -153,8 +72,10 @@ def _prepare(robot: Robot, q, qd, gravity_b):
 
 def _all_leg_terms(robot: Robot, q, qd, g):
     """(N, 4, 3) h and (N, 4, 3, 3) J for flat inputs q, qd (N, 4, 3), g (N, 3)."""
-    per_leg = jax.vmap(_leg_terms, in_axes=(0, 0, None, 0))
-    bias, jac, _ = jax.vmap(per_leg, in_axes=(0, 0, 0, None))(q, qd, g, _chain(robot, q.dtype))
+    per_leg = jax.vmap(leg_terms, in_axes=(0, 0, None, 0))
+    bias, jac, _ = jax.vmap(per_leg, in_axes=(0, 0, 0, None))(
+        q, qd, g, chain_arrays(robot, q.dtype)
+    )
     return bias, jac
 
 
@@ -376,8 +297,10 @@ def _passive(robot: Robot, qd, qdd, dtype):
 
 def _leg_dynamics(robot: Robot, q, qd, qdd, g):
     """Per leg (4, 3) M qdd + h, (4, 3, 3) J and (4, 3) x_f^b at one sample (12,) inputs."""
-    per_leg = jax.vmap(_leg_terms, in_axes=(0, 0, None, 0, 0))
-    return per_leg(q.reshape(4, 3), qd.reshape(4, 3), g, _chain(robot, q.dtype), qdd.reshape(4, 3))
+    per_leg = jax.vmap(leg_terms, in_axes=(0, 0, None, 0, 0))
+    return per_leg(
+        q.reshape(4, 3), qd.reshape(4, 3), g, chain_arrays(robot, q.dtype), qdd.reshape(4, 3)
+    )
 
 
 def _lowpass_gain(dt, cutoff_hz):
@@ -461,7 +384,7 @@ def dynamic_contact(
 
     1. joint accelerations by finite differences, q̈ = (q̇_k − q̇_{k−1}) / dt;
     2. residual joint torques r = τ − (M(q) q̈ + h(q, q̇)) − (I_a q̈ + d q̇ + f tanh(q̇ / ω_f)):
-       the links' inverse dynamics by RNEA (``_leg_terms``; trunk fixed, gravity
+       the links' inverse dynamics by RNEA (``leg_dynamics.leg_terms``; trunk fixed, gravity
        along ``gravity_b``), the rotors' armature I_a, the joints' viscous damping
        d and dry friction f of the model (``robot.joint_*``) — in swing, with no
        ground force, r is the torque sensors' bias and noise only;
