@@ -47,6 +47,11 @@ of a detector is known to them:
   ranges over after tuning (``jaxslip.tune.operating``): fields that only
   ``flags`` reads (the signals are computed once); a per-leg field's values
   are its legs' mean, the tuned legs' ratios kept.
+* ``cpp``: the detector's C++ twin in ``jaxslip/detect/cpp/jaxslip_detector.hpp.in``
+  (``CppTarget``: its parameter struct and class), or None: not exportable. The
+  stepper of an exportable detector has ``cpp_constants() -> dict``, the struct's
+  fields in order, as the stepper's own doubles (``jaxslip.detect.export_cpp`` writes
+  them).
 
 The registry (``jaxslip.detect.registry``) maps names to detectors; adding a
 detector is one file that builds its ``Detector`` and one registry line.
@@ -195,6 +200,19 @@ class Param:
         return (NUM_LEGS,) if self.per_leg else ()
 
 
+class CppTarget(NamedTuple):
+    """A detector's twin in the C++ template (``jaxslip.detect.export_cpp``).
+
+    Attributes:
+      params_struct: the parameter struct the export initialises with the stepper's
+        ``cpp_constants()`` (e.g. ``"ThesisParams"``).
+      detector_class: the class that runs them (e.g. ``"ThesisDetector"``).
+    """
+
+    params_struct: str
+    detector_class: str
+
+
 class Detector(NamedTuple):
     """A slip detector (module docstring). Hashable: pass it to ``jax.jit`` as static."""
 
@@ -214,6 +232,7 @@ class Detector(NamedTuple):
     thresholds: tuple[tuple[str, str], ...] = ()
     optional_inputs: tuple[str, ...] = ()
     operating_grid: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    cpp: CppTarget | None = None
 
 
 def no_calibration(signals, params):

@@ -370,6 +370,40 @@ class Stream:
         self._beta = [False] * 4
         self._count = [0.0] * 4  # how long each leg's speed has been above θ_on [s]
 
+    def cpp_constants(self) -> dict:
+        """The C++ ``EstimatorParams`` (``jaxslip.detect.export_cpp``): this stepper's doubles.
+
+        In the struct's order: the filter's σ², γ and ρ, the low-pass (on, RC [s], 0
+        without it), θ_on and θ_off = h θ_on (4,), the debounce D [s], the filter's state
+        at rest as ``reset`` makes it and its recovery bounds
+        (``estimate.StreamingFilter.cpp_constants``), and the flag gate (on where φ < 1, φ).
+        """
+        f = estimate.StreamingFilter(filter_params(self._params)).cpp_constants()
+        return {
+            "q_acc": f["q_acc"],
+            "q_bias": f["q_bias"],
+            "r": f["r"],
+            "gate": f["gate"],
+            "restore_weight": f["restore_weight"],
+            "lowpass": self._rc is not None,
+            "lowpass_rc_s": 0.0 if self._rc is None else self._rc,
+            "on_mps": self._on,
+            "off_mps": self._off,
+            "min_duration_s": self._dur,
+            "vel0_b": f["vel0_b"],
+            "bias0_b": f["bias0_b"],
+            "pvv0": f["pvv0"],
+            "pvb0": f["pvb0"],
+            "pbb0": f["pbb0"],
+            "bias_active": f["bias_active"],
+            "max_gyro2": f["max_gyro2"],
+            "max_acc2": f["max_acc2"],
+            "max_speed2": f["max_speed2"],
+            "max_innov2": f["max_innov2"],
+            "flag_gate": self._phi < 1.0,
+            "flag_fraction": self._phi,
+        }
+
     @property
     def slip_speed(self) -> list:
         """Filtered slip speed of each leg after the last step [m/s]."""
@@ -449,4 +483,5 @@ DETECTOR = core.Detector(
         ("min_duration_s", (0.0, 0.002, 0.004, 0.006, 0.008, 0.010, 0.012)),
         ("flag_contact_fraction", (1.0, 0.75, 0.5)),
     ),
+    cpp=core.CppTarget("EstimatorParams", "EstimatorDetector"),
 )

@@ -15,10 +15,12 @@ Python streaming steppers (``thesis.Stream``, ``estimator.Stream`` with
 ``estimate.StreamingFilter``) operation for operation, so the flags are identical (SPEC
 §4, §10, §11), and it adds what the Python path does in batch before streaming: foot
 kinematics from the joints (SPEC §2) and contact from the torques (SPEC §3). The
-parameters are read from the Python stepper itself (``det.stream(params)``) so that
-derived values (RC of the cut-off, σ², θ_off = h θ_on, the filter's initial covariance)
-are the stepper's own doubles; every double is written with ``repr`` (shortest
-round-trip form), so the constants are exact.
+parameters are the Python stepper's own (``det.stream(params).cpp_constants()``, the
+fields of the detector's C++ struct ``det.cpp.params_struct`` in order), so that derived
+values (RC of the cut-off, σ², θ_off = h θ_on, the filter's initial covariance) are the
+stepper's doubles; every double is written with ``repr`` (shortest round-trip form), so
+the constants are exact. Which detectors export, and as which C++ class, is their
+registry record's ``cpp`` (``registry.exportable()``).
 """
 
 import json
@@ -30,14 +32,15 @@ from pathlib import Path
 import numpy as np
 
 from jaxslip import __version__, files, schema
-from jaxslip.detect import runtime
+from jaxslip.detect import registry
+from jaxslip.detect.config import Config
 from jaxslip.errors import InputError
 from jaxslip.robots import robot as robot_mod
 
 __all__ = ["DRIVER", "EXPORTABLE", "HEADER", "export", "format_chain", "header_source"]
 
-#: Detectors with a C++ implementation in the template.
-EXPORTABLE = ("thesis", "estimator")
+#: Detectors with a C++ implementation in the template (their registry record's ``cpp``).
+EXPORTABLE = registry.exportable()
 #: File names written by ``export``.
 HEADER = "jaxslip_detector.hpp"
 DRIVER = "detect_csv.cpp"
@@ -157,65 +160,18 @@ def _robot_model(chain, gravity_mps2: float, f_min_n: float, contact_params=None
     )
 
 
-def _thesis_params(stream) -> str:
-    """``kParams`` of the thesis detector from its Python stepper (``thesis.Stream``).
-
-    With the low-pass's recovery bound ``thesis.MAX_SIGNAL`` (issue 30).
-    """
-    from jaxslip.detect import thesis  # the bound, one place
-
-    lowpass = stream._rc is not None
-    return (
-        "inline constexpr ThesisParams kParams = {\n"
-        f"    /* margin_m */ {_double(stream._m)},\n"
-        f"    /* eps_v */ {_array(stream._eps_v)},\n"
-        f"    /* eps_p */ {_double(stream._eps_p)},\n"
-        f"    /* lowpass */ {_bool(lowpass)},\n"
-        f"    /* lowpass_rc_s */ {_double(stream._rc if lowpass else 0.0)},\n"
-        f"    /* max_signal */ {_double(thesis.MAX_SIGNAL)}}};\n"
-        "using DetectorBase = ThesisDetector;"
-    )
+def _literal(x) -> str:
+    """The C++ initialiser of a stepper's constant: a bool, a double or an array of doubles."""
+    if isinstance(x, bool | np.bool_):
+        return _bool(x)
+    return _array(x)
 
 
-def _estimator_params(stream) -> str:
-    """``kParams`` of the estimator from its Python stepper (``estimator.Stream``).
-
-    With the filter's recovery bounds (``jaxslip.estimate._filter.MAX_*``, issue 30),
-    squared as ``jaxslip.estimate.stream`` compares them.
-    """
-    from jaxslip.estimate import stream as filter_stream  # the bounds' squares, one place
-
-    f = stream._filter  # estimate.StreamingFilter, at rest (its initial state)
-    lowpass = stream._rc is not None
-    return (
-        "inline constexpr EstimatorParams kParams = {\n"
-        f"    /* q_acc */ {_double(f._q_acc)},\n"
-        f"    /* q_bias */ {_double(f._q_bias)},\n"
-        f"    /* r */ {_double(f._r)},\n"
-        f"    /* gate */ {_double(f._gate)},\n"
-        f"    /* restore_weight */ {_double(f._rho)},\n"
-        f"    /* lowpass */ {_bool(lowpass)},\n"
-        f"    /* lowpass_rc_s */ {_double(stream._rc if lowpass else 0.0)},\n"
-        f"    /* on_mps */ {_array(stream._on)},\n"
-        f"    /* off_mps */ {_array(stream._off)},\n"
-        f"    /* min_duration_s */ {_double(stream._dur)},\n"
-        f"    /* vel0_b */ {_array(f._v)},\n"
-        f"    /* bias0_b */ {_array(f._b)},\n"
-        f"    /* pvv0 */ {_array(f._pvv)},\n"
-        f"    /* pvb0 */ {_array(f._pvb)},\n"
-        f"    /* pbb0 */ {_array(f._pbb)},\n"
-        f"    /* bias_active */ {_bool(f._bias_active)},\n"
-        f"    /* max_gyro2 */ {_double(filter_stream._MAX_GYRO2)},\n"
-        f"    /* max_acc2 */ {_double(filter_stream._MAX_ACC2)},\n"
-        f"    /* max_speed2 */ {_double(filter_stream._MAX_SPEED2)},\n"
-        f"    /* max_innov2 */ {_double(filter_stream._MAX_INNOV2)},\n"
-        f"    /* flag_gate */ {_bool(stream._phi < 1.0)},\n"
-        f"    /* flag_fraction */ {_double(stream._phi)}}};\n"
-        "using DetectorBase = EstimatorDetector;"
-    )
-
-
-_PARAMS = {"thesis": _thesis_params, "estimator": _estimator_params}
+def _params(det, stream) -> str:
+    """``kParams`` of ``det``'s C++ struct from its Python stepper's ``cpp_constants()``."""
+    rows = [f"    /* {name} */ {_literal(x)}" for name, x in stream.cpp_constants().items()]
+    return (f"inline constexpr {det.cpp.params_struct} kParams = {{\n" + ",\n".join(rows)
+            + f"}};\nusing DetectorBase = {det.cpp.detector_class};")  # fmt: skip
 
 
 def _names(names: Sequence[str]) -> str:
@@ -266,12 +222,12 @@ def _constants_block(config, chain, gravity_mps2: float, foot_radius_m: float | 
         "/// centres as logged, as the Python detectors do (nullopt: not given at export).",
         f"inline constexpr std::optional<double> kFootRadiusM = {radius};",
         _robot_model(chain, gravity_mps2, config.contact_f_min, config.contact, config.robot),
-        _PARAMS[config.detector](stream),
+        _params(config.det, stream),
     ])  # fmt: skip
 
 
 def header_source(
-    config: runtime.Config, chain, gravity_mps2: float = 9.81, foot_radius_m: float | None = None
+    config: Config, chain, gravity_mps2: float = 9.81, foot_radius_m: float | None = None
 ) -> str:
     """The text of ``jaxslip_detector.hpp`` for ``config``: the template, its constants filled.
 
@@ -285,7 +241,7 @@ def header_source(
 
 
 def export(
-    config: runtime.Config,
+    config: Config,
     out_dir: str | os.PathLike,
     chain,
     gravity_mps2: float = 9.81,
@@ -294,7 +250,7 @@ def export(
     """Writes ``config``'s C++ detector: ``out_dir/jaxslip_detector.hpp`` and ``detect_csv.cpp``.
 
     Args:
-      config: a validated ``runtime.Config`` of an exportable detector (``EXPORTABLE``).
+      config: a validated ``config.Config`` of an exportable detector (``EXPORTABLE``).
       out_dir: the folder to write into (created if missing); both files are written
         atomically and replace earlier exports.
       chain: the robot's legs (``kinematics.LegChain``-shaped object of numpy arrays;

@@ -1,6 +1,7 @@
 """The registry of detectors: names (as in configs and ``--detector``) → ``core.Detector``.
 
-Adding a detector is one file that builds its ``core.Detector`` and one line here.
+Adding a detector is one file that builds its ``core.Detector`` and one line here; the
+lists of names (``names``, ``exportable``) come from here, nowhere else.
 """
 
 from jaxslip.detect import core, estimator, focchi, thesis
@@ -28,3 +29,13 @@ def get(name: str, source: str = "detector", field: str | None = None) -> core.D
     except (KeyError, TypeError):
         known = ", ".join(DETECTORS)
         raise InputError(source, field, f"unknown detector {name!r} (known: {known})") from None
+
+
+def names() -> tuple[str, ...]:
+    """The registered detectors' names, in registry order."""
+    return tuple(DETECTORS)
+
+
+def exportable() -> tuple[str, ...]:
+    """The names of the detectors with a C++ twin (``core.Detector.cpp``), in registry order."""
+    return tuple(name for name, det in DETECTORS.items() if det.cpp is not None)

@@ -186,6 +186,21 @@ class Stream:
         self.dv_bar = [0.0] * 4  # filtered ΔV̄ after the last step
         self.dp = [0.0] * 4  # filtered ΔP [m] after the last step
 
+    def cpp_constants(self) -> dict:
+        """The C++ ``ThesisParams`` (``jaxslip.detect.export_cpp``): this stepper's doubles.
+
+        In the struct's order: m, absolute ε_v (4,), ε_p, whether the low-pass is on, its
+        RC [s] (0 without it) and the low-pass's recovery bound ``MAX_SIGNAL``.
+        """
+        return {
+            "margin_m": self._m,
+            "eps_v": self._eps_v,
+            "eps_p": self._eps_p,
+            "lowpass": self._rc is not None,
+            "lowpass_rc_s": 0.0 if self._rc is None else self._rc,
+            "max_signal": MAX_SIGNAL,
+        }
+
     def step(self, sample: Mapping) -> int:
         """One sample (``t``, ``contact`` and the four foot arrays); returns flag bits (LF = 1)."""
         return self.step_bits(
@@ -256,4 +271,5 @@ DETECTOR = core.Detector(
         (50.0, 70.0, 80.0, 85.0, 88.0, 90.0, 92.0, 94.0, 95.0, 96.0, 97.0, 98.0, 99.0, 99.5, 99.9),
     ),  # fmt: skip
     thresholds=(("dv_bar", "eps_v"), ("dp", "eps_p")),
+    cpp=core.CppTarget("ThesisParams", "ThesisDetector"),
 )
