@@ -303,36 +303,30 @@ def distribute_wrench(
     return jnp.concatenate([ft * scale[:, None], fz[:, None]], -1)
 
 
-def control(
-    robot: Robot,
-    params: ControllerParams,
-    state: ControllerState,
-    truth: RobotState,
-    ref: gait.GaitRef,
-    base_height_des_m: jax.Array,
-    kin: kinematics.LegKinematics | None = None,
-    gravity_w: jax.Array | None = None,
-) -> tuple[ControllerState, Command]:
-    """One control step: torques for the planner's reference.
+class _Step(NamedTuple):
+    """One control step's inputs: ``control``'s arguments, ``kin`` computed."""
 
-    Args:
-      robot: the robot (static).
-      params: controller gains.
-      state: carried controller state.
-      truth: true robot state.
-      ref: planner output at this instant.
-      base_height_des_m: desired trunk height above the ground [m].
-      kin: ``kinematics.leg_kinematics(robot, truth.q)`` if the caller has it
-        (``simulate.step`` shares it with the labels); computed otherwise.
-      gravity_w: (3,) gravity in W where it is not -g e_z (a slope,
-        ``randomize.slope_gravity_w``): the trunk force then cancels -m g_w,
-        and the foot targets move downhill under the CoM's projection.
+    robot: Robot
+    params: ControllerParams
+    state: ControllerState
+    truth: RobotState
+    ref: gait.GaitRef
+    base_height_des_m: jax.Array
+    kin: kinematics.LegKinematics
+    gravity_w: jax.Array | None
 
-    Returns:
-      (new controller state, command).
-    """
-    kin = kinematics.leg_kinematics(robot, truth.q) if kin is None else kin
-    feet_b = kin.foot_pos
+
+class _Frames(NamedTuple):
+    """The trunk's frames at one instant (``control``)."""
+
+    rot: jax.Array  # (3, 3) B -> W
+    rot_yaw: jax.Array  # (3, 3) H -> W, the yaw-only rotation of the horizontal frame H
+    rot_hb: jax.Array  # (3, 3) B -> H
+    omega_w: jax.Array  # (3,) trunk angular velocity in W [rad/s]
+
+
+def _frames(truth: RobotState) -> _Frames:
+    """The trunk's frames W, H and B of the true state (``_Frames``)."""
     rot = quat_to_mat(truth.base_quat_w)
     yaw = jnp.arctan2(rot[1, 0], rot[0, 0])
     cy, sy = jnp.cos(yaw), jnp.sin(yaw)
@@ -341,18 +335,29 @@ def control(
     # z up), so swing heights and footholds are relative to level ground
     # whatever the trunk's roll and pitch; rotate into B with the attitude.
     rot_hb = rot_yaw.T @ rot  # B -> H
-    dt = robot.timestep_s
     omega_w = rot @ truth.base_angvel_b
+    return _Frames(rot, rot_yaw, rot_hb, omega_w)
+
+
+def _foot_offsets(step: _Step, frames: _Frames) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The feet's horizontal target offsets in H and the low-passed trunk velocity error.
+
+    Returns:
+      (offset (4, 2) [m], vel_err_h (2,) [m/s], perp (4, 2): the nominal
+      footholds turned by 90 deg, the planner's trunk yaw lever at each foot [m]).
+    """
+    robot, params, state, truth, ref = step.robot, step.params, step.state, step.truth, step.ref
+    dt = robot.timestep_s
     # A foot target p_h in H sits in W at trunk + R_yaw p_h. Where the planner
     # wants a swing foot fixed in W (swing_lock) it assumed the planned trunk
     # motion; integrate the difference to the true motion into an offset, so
     # the foot really stays put; elsewhere the offset decays.
-    vel_act_h = rot_yaw.T @ truth.base_vel_w
+    vel_act_h = frames.rot_yaw.T @ truth.base_vel_w
     # (the planner's trunk motion at a foot uses the nominal foothold)
-    nominal_h = gait.nominal_footholds_b(robot, base_height_des_m)
+    nominal_h = gait.nominal_footholds_b(robot, step.base_height_des_m)
     perp = jnp.stack([-nominal_h[:, 1], nominal_h[:, 0]], -1)
     d_offset = (ref.base_vel_des_b - vel_act_h[:2])[None, :] + (
-        ref.yaw_rate_des - omega_w[2]
+        ref.yaw_rate_des - frames.omega_w[2]
     ) * perp
     # After touchdown the offset fades out over OFFSET_DECAY_STANCE_S; while a
     # foot is unloaded before lift-off its target moves onto the foot itself,
@@ -363,7 +368,7 @@ def control(
     # the foot: the PD then only damps the foot's speed over the ground
     # instead of pulling a lagging foot the last millimetres forward, which
     # made it touch down at 0.05 m/s (a false slip label).
-    feet_h = feet_b @ rot_hb.T
+    feet_h = step.kin.foot_pos @ frames.rot_hb.T
     release = (feet_h[:, :2] - ref.foot_pos_des_b[:, :2]) - state.foot_offset_h
     stance_offset = (
         state.foot_offset_h * (1.0 - dt / OFFSET_DECAY_STANCE_S)
@@ -394,77 +399,123 @@ def control(
             * (dt / OFFSET_DECAY_SWING_S),
         ),
     )
+    return offset, vel_err_h, perp
+
+
+def _foot_targets_b(step: _Step, frames: _Frames, offset: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The feet's desired positions and (planned) velocities in B, (4, 3) each [m, m/s]."""
+    ref, base_height_des_m, gravity_w = step.ref, step.base_height_des_m, step.gravity_w
     # swing feet: height referenced to the ground (true trunk height), blended
-    dz = ref.ground_weight * (base_height_des_m - truth.base_pos_w[2])
+    dz = ref.ground_weight * (base_height_des_m - step.truth.base_pos_w[2])
     foot_pos_des_h = ref.foot_pos_des_b + jnp.concatenate([offset, dz[:, None]], -1)
     if gravity_w is not None:
         # on a slope the CoM's projection along gravity lies h tan(s) downhill of
         # the trunk: every foot target moves there, so that the support polygon
         # (the crawl's triangles) stays under the weight
-        down_h = rot_yaw.T @ gravity_w
+        down_h = frames.rot_yaw.T @ gravity_w
         lean_h = base_height_des_m * down_h[:2] / -down_h[2]
         foot_pos_des_h = foot_pos_des_h + jnp.concatenate([lean_h, jnp.zeros(1)])[None, :]
-    foot_pos_des_b = foot_pos_des_h @ rot_hb
-    foot_vel_des_b = ref.foot_vel_des_b @ rot_hb
-    q_des = inverse_kinematics(robot, foot_pos_des_b, state.q_des)
-    jac_des = kinematics.leg_jacobians(robot, q_des)
-    qd_plan = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
-    swing = ~ref.stance  # (4,)
+    foot_pos_des_b = foot_pos_des_h @ frames.rot_hb
+    foot_vel_des_b = ref.foot_vel_des_b @ frames.rot_hb
+    return foot_pos_des_b, foot_vel_des_b
 
-    # Swing legs track the planned foot velocity relative to the ground, i.e.
-    # with the trunk's true motion instead of the planned one: the planner's
-    # W-velocity of the foot is its velocity in H plus the planned trunk
-    # velocity at the foot; the B velocity that realises it subtracts the true
-    # trunk velocity (v + omega x p). Near lift-off and touchdown the planned
-    # W-velocity is zero, so the foot meets the ground without scuffing.
+
+def _swing_velocity_b(
+    step: _Step,
+    frames: _Frames,
+    foot_pos_des_b: jax.Array,
+    foot_vel_des_b: jax.Array,
+    perp: jax.Array,
+    swing: jax.Array,
+) -> jax.Array:
+    """(4, 3) desired foot velocities in B: a swing foot's relative to the ground [m/s].
+
+    Swing legs track the planned foot velocity relative to the ground, i.e.
+    with the trunk's true motion instead of the planned one: the planner's
+    W-velocity of the foot is its velocity in H plus the planned trunk
+    velocity at the foot; the B velocity that realises it subtracts the true
+    trunk velocity (v + omega x p). Near lift-off and touchdown the planned
+    W-velocity is zero, so the foot meets the ground without scuffing.
+    Stance feet keep ``foot_vel_des_b`` (the planned velocities, (4, 3) in B);
+    ``foot_pos_des_b``: (4, 3) the desired feet in B; ``perp``: ``_foot_offsets``';
+    ``swing``: (4,) bool, the planned swing legs.
+    """
+    ref, truth = step.ref, step.truth
     trunk_plan_h = jnp.concatenate(
         [ref.base_vel_des_b[None, :] + ref.yaw_rate_des * perp, jnp.zeros((4, 1))], -1
     )
-    foot_vel_ground_w = (ref.foot_vel_des_b + trunk_plan_h) @ rot_yaw.T
-    foot_vel_match_b = (foot_vel_ground_w - truth.base_vel_w[None, :]) @ rot - jnp.cross(
+    foot_vel_ground_w = (ref.foot_vel_des_b + trunk_plan_h) @ frames.rot_yaw.T
+    foot_vel_match_b = (foot_vel_ground_w - truth.base_vel_w[None, :]) @ frames.rot - jnp.cross(
         truth.base_angvel_b[None, :], foot_pos_des_b
     )
-    foot_vel_des_b = jnp.where(swing[:, None], foot_vel_match_b, foot_vel_des_b)
-    qd_des = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
+    return jnp.where(swing[:, None], foot_vel_match_b, foot_vel_des_b)
+
+
+def _joint_pd_nm(step: _Step, q_des: jax.Array, qd_des: jax.Array) -> jax.Array:
+    """(12,) joint PD torques [Nm], a stance leg's gains blended in with its planned load."""
+    params, truth = step.params, step.truth
     # Stance legs blend to their own (lower) impedance with the planned load
     # share, as in RCF where the trunk controller's forces carry the robot.
-    w_stance = jnp.repeat(ref.load, 3)
+    w_stance = jnp.repeat(step.ref.load, 3)
     kp = params.kp_joint + w_stance * (params.kp_joint_stance - params.kp_joint)
     kd = params.kd_joint + w_stance * (params.kd_joint_stance - params.kd_joint)
-    tau_pd = kp * (q_des - truth.q) + kd * (qd_des - truth.qd)
+    return kp * (q_des - truth.q) + kd * (qd_des - truth.qd)
 
-    # swing legs: inertia feed-forward of the planned joint acceleration
-    # (finite difference of the planned joint velocities; bounded so that a
-    # phase jump cannot kick the leg)
-    qdd_plan = jnp.clip((qd_plan - state.qd_plan) / robot.timestep_s, -QDD_MAX, QDD_MAX)
-    tau_inertia = jnp.einsum("lij,lj->li", leg_inertia(robot, truth.q, kin), qdd_plan.reshape(4, 3))
+
+def _swing_inertia_nm(step: _Step, qd_plan: jax.Array, swing: jax.Array) -> jax.Array:
+    """(12,) inertia feed-forward of the swing legs' planned joint acceleration [Nm].
+
+    The acceleration is the finite difference of the planned joint velocities,
+    bounded (``QDD_MAX``) so that a phase jump cannot kick the leg; zero for a
+    leg planned in stance (``swing``: (4,) bool, the planned swing legs) or
+    touching the ground.
+    """
+    robot, truth = step.robot, step.truth
+    qdd_plan = jnp.clip((qd_plan - step.state.qd_plan) / robot.timestep_s, -QDD_MAX, QDD_MAX)
+    inertia = leg_inertia(robot, truth.q, step.kin)
+    tau_inertia = jnp.einsum("lij,lj->li", inertia, qdd_plan.reshape(4, 3))
     free = swing & ~truth.contact
-    tau_inertia = jnp.where(free[:, None], tau_inertia, 0.0).reshape(12)
+    return jnp.where(free[:, None], tau_inertia, 0.0).reshape(12)
 
-    # trunk wrench in W
+
+def _trunk_wrench_w(step: _Step, frames: _Frames) -> tuple[jax.Array, jax.Array]:
+    """The desired trunk force and moment about the CoM in W, (3,) each [N, Nm]."""
+    params, truth, ref, gravity_w = step.params, step.truth, step.ref, step.gravity_w
+    rot_yaw, rot_hb = frames.rot_yaw, frames.rot_hb
     vel_des_w = rot_yaw @ jnp.concatenate([ref.base_vel_des_b, jnp.zeros(1)])
     att_err = 0.5 * jnp.array(
         [rot_hb[2, 1] - rot_hb[1, 2], rot_hb[0, 2] - rot_hb[2, 0], 0.0]
     )  # roll and pitch of B in H
     att_err_w = rot_yaw @ att_err
-    gravity = robot.gravity_mps2
+    gravity = step.robot.gravity_mps2
     force = jnp.array(
         [
             params.kd_vel_xy * (vel_des_w[0] - truth.base_vel_w[0]),
             params.kd_vel_xy * (vel_des_w[1] - truth.base_vel_w[1]),
             params.mass_kg * gravity
-            + params.kp_height * (base_height_des_m - truth.base_pos_w[2])
+            + params.kp_height * (step.base_height_des_m - truth.base_pos_w[2])
             - params.kd_height * truth.base_vel_w[2],
         ]
     )
     if gravity_w is not None:  # a slope: cancel the whole weight, -m g_w, not m g e_z only
         force = force + params.mass_kg * (-gravity_w - jnp.array([0.0, 0.0, gravity]))
     omega_des_w = jnp.array([0.0, 0.0, ref.yaw_rate_des])
-    moment = -params.kp_attitude * att_err_w - params.kd_angvel * (omega_w - omega_des_w)
-    lever_w = (feet_b - params.com_b[None, :]) @ rot.T
+    moment = -params.kp_attitude * att_err_w - params.kd_angvel * (frames.omega_w - omega_des_w)
+    return force, moment
+
+
+def _stance_forces_nm(
+    step: _Step, frames: _Frames, force: jax.Array, moment: jax.Array
+) -> jax.Array:
+    """(12,) joint torques -J^T F of the trunk wrench on the stance feet [Nm].
+
+    ``force``, ``moment``: the wrench about the CoM in W (``_trunk_wrench_w``).
+    """
+    params, kin = step.params, step.kin
+    lever_w = (kin.foot_pos - params.com_b[None, :]) @ frames.rot.T
     # support only from feet that are planned in stance and touch the ground: a
     # late foot pushed down before touchdown would hit the ground at speed
-    load = ref.load * truth.contact
+    load = step.ref.load * step.truth.contact
     f_w = distribute_wrench(
         jnp.concatenate([force, moment]),
         lever_w,
@@ -472,15 +523,62 @@ def control(
         params.mu_assumed,
         params.moment_scale_per_m,
     )
-    f_b = f_w @ rot  # rows: R^T f_i
-    tau_ff = -jnp.einsum("lji,lj->li", kin.jac, f_b).reshape(12)
+    f_b = f_w @ frames.rot  # rows: R^T f_i
+    return -jnp.einsum("lji,lj->li", kin.jac, f_b).reshape(12)
 
-    tau = tau_pd + truth.bias_legs + tau_ff + tau_inertia
+
+def _motor_torque_nm(robot: Robot, truth: RobotState, tau: jax.Array) -> jax.Array:
+    """(12,) ``tau`` plus the cancelled joint damping, clipped to the motors' limits [Nm]."""
     share = robot.defaults.joint_damping_ff
     if share and robot.joint_damping.any():  # cancel the joints' known viscous damping
         tau = tau + jnp.asarray(share * robot.joint_damping, tau.dtype) * truth.qd
     limit = jnp.asarray(robot.torque_limit_nm, tau.dtype)
-    tau = jnp.clip(tau, -limit, limit)
+    return jnp.clip(tau, -limit, limit)
+
+
+def control(
+    robot: Robot,
+    params: ControllerParams,
+    state: ControllerState,
+    truth: RobotState,
+    ref: gait.GaitRef,
+    base_height_des_m: jax.Array,
+    kin: kinematics.LegKinematics | None = None,
+    gravity_w: jax.Array | None = None,
+) -> tuple[ControllerState, Command]:
+    """One control step: torques for the planner's reference.
+
+    Args:
+      robot: the robot (static).
+      params: controller gains.
+      state: carried controller state.
+      truth: true robot state.
+      ref: planner output at this instant.
+      base_height_des_m: desired trunk height above the ground [m].
+      kin: ``kinematics.leg_kinematics(robot, truth.q)`` if the caller has it
+        (``simulate.step`` shares it with the labels); computed otherwise.
+      gravity_w: (3,) gravity in W where it is not -g e_z (a slope,
+        ``randomize.slope_gravity_w``): the trunk force then cancels -m g_w,
+        and the foot targets move downhill under the CoM's projection.
+
+    Returns:
+      (new controller state, command).
+    """
+    kin = kinematics.leg_kinematics(robot, truth.q) if kin is None else kin
+    step = _Step(robot, params, state, truth, ref, base_height_des_m, kin, gravity_w)
+    frames = _frames(truth)
+    offset, vel_err_h, perp = _foot_offsets(step, frames)
+    foot_pos_des_b, foot_vel_des_b = _foot_targets_b(step, frames, offset)
+    q_des = inverse_kinematics(robot, foot_pos_des_b, state.q_des)
+    jac_des = kinematics.leg_jacobians(robot, q_des)
+    qd_plan = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
+    swing = ~ref.stance  # (4,)
+    foot_vel_des_b = _swing_velocity_b(step, frames, foot_pos_des_b, foot_vel_des_b, perp, swing)
+    qd_des = kinematics.solve3(jac_des, foot_vel_des_b).reshape(12)
+    tau_pd = _joint_pd_nm(step, q_des, qd_des)
+    tau_inertia = _swing_inertia_nm(step, qd_plan, swing)
+    tau_ff = _stance_forces_nm(step, frames, *_trunk_wrench_w(step, frames))
+    tau = _motor_torque_nm(robot, truth, tau_pd + truth.bias_legs + tau_ff + tau_inertia)
     command = Command(
         tau=tau,
         q_des=q_des,

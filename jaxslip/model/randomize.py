@@ -36,6 +36,7 @@ do not move when factors are added.
 
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -48,8 +49,53 @@ FACTOR_KEY_TAG = 3
 GROUPS = ("robot", "actuators", "sensors", "timing", "terrain")
 
 
+class Domain(NamedTuple):
+    """The values a factor can take: from (``closed``) or above ``low``, below ``high``."""
+
+    low: float = 0.0
+    closed: bool = True
+    high: float = math.inf
+
+    def admits(self, value: float) -> bool:
+        """Whether a factor of this domain can take ``value``."""
+        above = value >= self.low if self.closed else value > self.low
+        return above and value < self.high
+
+    def __str__(self) -> str:
+        """The domain as an error message states it: ``> 0``, ``in [0, 1)``."""
+        if self.high == math.inf:
+            return f"{'>=' if self.closed else '>'} {self.low:g}"
+        return f"in {'[' if self.closed else '('}{self.low:g}, {self.high:g})"
+
+
+#: Factor domains: scales and gains > 0, shares in [0, 1), the slope in [0, 45) deg, others >= 0.
+POSITIVE = Domain(0.0, closed=False)
+NONNEGATIVE = Domain()
+SHARE = Domain(0.0, high=1.0)
+SLOPE = Domain(0.0, high=45.0)
+
+
+def circle_direction(key: jax.Array) -> jax.Array:
+    """(2,) a horizontal unit vector, its angle ~ U(-pi, pi)."""
+    a = jax.random.uniform(key, (), jnp.float32, -jnp.pi, jnp.pi)
+    return jnp.stack([jnp.cos(a), jnp.sin(a)])
+
+
+def sphere_direction(key: jax.Array) -> jax.Array:
+    """(3,) a unit vector ~ U(sphere): a normalised standard normal draw."""
+    v = jax.random.normal(key, (3,), jnp.float32)
+    return v / jnp.linalg.norm(v)
+
+
 class Factor(NamedTuple):
-    """One randomisation factor (module docstring)."""
+    """One randomisation factor (module docstring).
+
+    Attributes:
+      domain: the values it can take (``--randomize`` and ``--shift`` refuse others).
+      direction: for a factor that acts along a random direction (a CoM offset, a
+        bias, a slope), the draw of that unit vector from a key (``circle_direction``,
+        ``sphere_direction``; ``draw`` records it as ``<name>_dir``); None: none.
+    """
 
     name: str
     unit: str
@@ -57,33 +103,40 @@ class Factor(NamedTuple):
     nominal: float
     default_range: tuple[float, float]
     doc: str
+    domain: Domain = NONNEGATIVE
+    direction: Callable[[jax.Array], jax.Array] | None = None
 
 
 FACTORS: dict[str, Factor] = {
     f.name: f
     for f in (
         Factor("mass_scale", "1", "robot", 1.0, (0.9, 1.2),
-               "trunk mass x (a payload; inertia scaled with it)"),
+               "trunk mass x (a payload; inertia scaled with it)", POSITIVE),
         Factor("com_offset_m", "m", "robot", 0.0, (0.0, 0.04),
-               "trunk CoM moved this far horizontally, random direction"),
+               "trunk CoM moved this far horizontally, random direction",
+               direction=circle_direction),
         Factor("link_mass_scale", "1", "robot", 1.0, (0.9, 1.1),
-               "every leg link's mass and inertia x"),
-        Factor("foot_radius_scale", "1", "robot", 1.0, (0.85, 1.15), "foot sphere radius x"),
+               "every leg link's mass and inertia x", POSITIVE),
+        Factor("foot_radius_scale", "1", "robot", 1.0, (0.85, 1.15), "foot sphere radius x",
+               POSITIVE),
         Factor("joint_damping_scale", "1", "robot", 1.0, (0.5, 2.0),
-               "viscous joint damping x (the controller cancels the nominal one)"),
+               "viscous joint damping x (the controller cancels the nominal one)", POSITIVE),
         Factor("joint_friction_frac", "1", "robot", 0.0, (0.0, 0.01),
                "Coulomb joint friction (smooth), as a share of the joint's torque limit; "
-               "after the torque sensors"),
+               "after the torque sensors", SHARE),
         Factor("torque_lag_s", "s", "actuators", 0.0, (0.0, 0.005),
                "time constant of the joint torque's first-order lag behind the command"),
-        Factor("torque_gain", "1", "actuators", 1.0, (0.9, 1.1), "delivered / commanded torque"),
-        Factor("torque_limit_scale", "1", "actuators", 1.0, (0.8, 1.0), "motor torque limits x"),
+        Factor("torque_gain", "1", "actuators", 1.0, (0.9, 1.1), "delivered / commanded torque",
+               POSITIVE),
+        Factor("torque_limit_scale", "1", "actuators", 1.0, (0.8, 1.0), "motor torque limits x",
+               POSITIVE),
         Factor("imu_delay_s", "s", "sensors", 0.0, (0.0, 0.004),
                "IMU readings (and the attitude estimate) late behind the encoders"),
         Factor("acc_bias_mps2", "m/s^2", "sensors", 0.0, (0.0, 0.2),
-               "extra accelerometer bias of this norm, random direction"),
+               "extra accelerometer bias of this norm, random direction",
+               direction=sphere_direction),
         Factor("gyro_bias_radps", "rad/s", "sensors", 0.0, (0.0, 0.02),
-               "extra gyro bias of this norm, random direction"),
+               "extra gyro bias of this norm, random direction", direction=sphere_direction),
         Factor("acc_bias_walk", "m/s^2/sqrt(s)", "sensors", 0.0, (0.0, 0.01),
                "accelerometer bias random walk"),
         Factor("gyro_bias_walk", "rad/s/sqrt(s)", "sensors", 0.0, (0.0, 0.001),
@@ -95,9 +148,10 @@ FACTORS: dict[str, Factor] = {
         Factor("timestamp_jitter_s", "s", "timing", 0.0, (0.0, 2e-4),
                "standard deviation of each time stamp's error; per dataset"),
         Factor("drop_rate", "1", "timing", 0.0, (0.0, 0.01),
-               "share of samples missing from the log; per dataset"),
+               "share of samples missing from the log; per dataset", SHARE),
         Factor("slope_deg", "deg", "terrain", 0.0, (0.0, 10.0),
-               "ground slope (gravity tilted about a random horizontal axis)"),
+               "ground slope (gravity tilted about a random horizontal axis)", SLOPE,
+               circle_direction),
     )
 }  # fmt: skip
 
@@ -233,18 +287,10 @@ def check_rate(randomization: "Randomization", timestep_s: float) -> None:
 
 
 def _in_domain(name: str, value: float, option: str) -> float:
-    """``value`` if factor ``name`` can take it (scales > 0, shares in [0, 1), others >= 0)."""
+    """``value`` if factor ``name`` can take it (its ``Factor.domain``)."""
     f = FACTORS[name]
-    if name.endswith("_scale") or name == "torque_gain":
-        ok, what = value > 0, "> 0"
-    elif name in ("drop_rate", "joint_friction_frac"):
-        ok, what = 0 <= value < 1, "in [0, 1)"
-    elif name == "slope_deg":
-        ok, what = 0 <= value < 45, "in [0, 45)"
-    else:
-        ok, what = value >= 0, ">= 0"
-    if not ok:
-        raise InputError(option, name, f"must be {what} [{f.unit}], got {value:g}")
+    if not f.domain.admits(value):
+        raise InputError(option, name, f"must be {f.domain} [{f.unit}], got {value:g}")
     return value
 
 
@@ -272,14 +318,16 @@ def draw(rand: Randomization, key: jax.Array) -> dict[str, jax.Array]:
 
     Returns:
       dict of () float32 values of the active per-rollout factors, and for the
-      factors with a random direction (``com_offset_m``, ``acc_bias_mps2``,
-      ``gyro_bias_radps``, ``slope_deg``) a unit vector ``<name>_dir`` ((2,) or (3,)).
+      factors with a random direction (``Factor.direction``: ``com_offset_m``,
+      ``acc_bias_mps2``, ``gyro_bias_radps``, ``slope_deg``) a unit vector
+      ``<name>_dir`` ((2,) or (3,)).
     """
     key = jax.random.fold_in(key, FACTOR_KEY_TAG)
     fixed, ranges = dict(rand.fixed), dict(rand.ranges)
     out = {}
     for i, name in enumerate(rand.active):
-        if FACTORS[name].group == "timing":
+        f = FACTORS[name]
+        if f.group == "timing":
             continue  # per dataset
         k_value, k_dir = jax.random.split(jax.random.fold_in(key, i))
         if name in fixed:
@@ -287,12 +335,8 @@ def draw(rand: Randomization, key: jax.Array) -> dict[str, jax.Array]:
         else:
             lo, hi = ranges[name]  # factor ~ U(low, high)
             out[name] = jax.random.uniform(k_value, (), jnp.float32, lo, hi)
-        if name in ("com_offset_m", "slope_deg"):  # horizontal direction ~ U(circle)
-            a = jax.random.uniform(k_dir, (), jnp.float32, -jnp.pi, jnp.pi)
-            out[f"{name}_dir"] = jnp.stack([jnp.cos(a), jnp.sin(a)])
-        elif name in ("acc_bias_mps2", "gyro_bias_radps"):  # direction ~ U(sphere)
-            v = jax.random.normal(k_dir, (3,), jnp.float32)
-            out[f"{name}_dir"] = v / jnp.linalg.norm(v)
+        if f.direction is not None:  # a unit vector ((2,) or (3,)) ~ U(circle or sphere)
+            out[f"{name}_dir"] = f.direction(k_dir)
     return out
 
 
@@ -461,12 +505,18 @@ __all__ = [
     "FACTORS",
     "FACTOR_KEY_TAG",
     "GROUPS",
+    "NONNEGATIVE",
+    "POSITIVE",
+    "SHARE",
+    "SLOPE",
     "check_rate",
     "NOMINAL",
+    "Domain",
     "Factor",
     "Randomization",
     "actuate",
     "bias_noise",
+    "circle_direction",
     "describe",
     "draw",
     "host_factors",
@@ -475,5 +525,6 @@ __all__ = [
     "quantize_encoders",
     "sensor_torque",
     "slope_gravity_w",
+    "sphere_direction",
     "parse",
 ]

@@ -4,18 +4,21 @@ Each takes paths and settings, reports progress through callbacks and returns
 what it wrote; ``jaxslip.cli`` only parses arguments and prints.
 """
 
+import inspect
 import pathlib
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
-from jaxslip import data, files, generate, sharding
+from jaxslip import data, files, on_device, sharding
 from jaxslip.detect import core, metrics, registry, runtime
 from jaxslip.errors import InputError
 from jaxslip.tune import contact as contact_tuner
 from jaxslip.tune import dataset, evaluate, operating, report, sweep, tuner
 from jaxslip.tune.dataset import take
+from jaxslip.tune.job import TuneJob
 
 # --eps-v-mode of the command line -> evaluation calibration
 CALIBRATION_OF_MODE = {"config": "config", "percentile": "log"}
@@ -37,15 +40,15 @@ def _sanitize(obj):
 
 
 def _load(data_src, inputs, contact_source, f_min, extra_keys=()) -> dataset.Loaded:
-    """A dataset directory, a ``data.MemoryDataset`` or a ``generate.Simulation`` as ``Loaded``."""
-    if isinstance(data_src, generate.Simulation):
+    """A dataset directory, ``data.MemoryDataset`` or ``on_device.Simulation`` as ``Loaded``."""
+    if isinstance(data_src, on_device.Simulation):
         return dataset.reduce_simulation(data_src, inputs, contact_source, f_min, extra_keys)
     return dataset.load(data_src, inputs, contact_source, f_min, extra_keys)
 
 
 def _available(data_src) -> set[str]:
     """The arrays a dataset gives (``data.available_keys``; none if it cannot be read)."""
-    if isinstance(data_src, generate.Simulation):
+    if isinstance(data_src, on_device.Simulation):
         return data_src.keys()
     try:
         return data.available_keys(data_src)
@@ -89,6 +92,8 @@ def tune_dataset(
     tune_contact: bool = False,
     contact_config: "contact_tuner.ContactTunerConfig | None" = None,
     allow_zero_f1: bool = False,
+    *,
+    job: TuneJob | None = None,
 ) -> dict:
     """Tunes a detector on a dataset, exports the SPEC §12 config, optionally writes the report.
 
@@ -97,39 +102,27 @@ def tune_dataset(
         this process, never written: ``generate.simulate_scenario``).
       out_path: config file to write (atomically, via ``runtime.save_config``).
       report_dir: report directory, or None.
-      config: tuner settings (its seed draws the minibatches); default ``TunerConfig()``.
-      contact_source: detector contact input (``dataset.CONTACT_SOURCES``).
-      contact_f_min: F_min [N] of the contact estimate (written to the config);
-        None: the dataset robot's default (``Robot.contact_f_min_n``).
-      val_fraction: share of valid rollouts held out for validation.
+      config: tuner settings (``TuneJob.config``); None: ``TunerConfig()``.
+      contact_source: detector contact input (``TuneJob.contact_source``).
+      contact_f_min: F_min of the contact estimate (``TuneJob.contact_f_min``).
+      val_fraction: share of rollouts held out for validation (``TuneJob.val_fraction``).
       split_seed: seed of the train/validation split.
-      init: starting parameters (default: the detector's defaults; for the
-        thesis detector its crawl values, m 0.3, p 99, ε_p 0.03, 20 Hz).
-      grid: values per field of the report's grid search; ``"default"``: the
-        detector's ``grid``; None: skip it.
+      init: starting parameters (``TuneJob.init``).
+      grid: the report's grid search (``TuneJob.grid``).
+      gait: tune on this gait's rollouts only (None: all).
+      detector: the registered detector's name (``TuneJob.detector``).
+      operating_point: ``"tuned"`` or ``"events"`` (``TuneJob.operating_point``).
+      tune_contact: tune the contact estimate first (``TuneJob.tune_contact``).
+      contact_config: the contact tuner's settings (``ContactTunerConfig``).
+      allow_zero_f1: export although validation F1 is 0 (``TuneJob.allow_zero_f1``).
       on_step: tuner progress callback (``tuner.tune``).
       on_stage: called with a short text as each stage starts.
       devices: device selection (``sharding.job_mesh``; default: all local
         devices, of every process of a job); tuning and the report's grid
         search split rollouts over them. Recorded in the provenance
         (``device.devices_used``).
-      gait: tune on this gait's rollouts only (``"crawl"`` or ``"trot"``;
-        None: all). Recorded in the provenance.
-      detector: the registered detector to tune.
-      operating_point: ``"tuned"`` (the parameters as gradient tuning leaves
-        them) or ``"events"``: then the detector's ``operating_grid`` fields
-        (estimator: θ_on, D, φ) are chosen on the validation rollouts by the
-        event-level criterion of ``jaxslip.tune.operating`` (per gait, ≤ 1
-        false alarm per leg-minute, F1 kept, highest event recall), recorded in the
-        provenance (``operating_point``).
-      tune_contact: first tune the dynamic contact estimate's parameters against
-        ``contact_true`` on the same training / validation split
-        (``jaxslip.tune.contact``; ``contact_source`` "estimated" only), starting
-        from ``contact_f_min`` (a ``ContactParams``) or the robot's defaults; the
-        detector is then tuned on the tuned estimate, and the config carries it.
-      contact_config: the contact tuner's settings (``ContactTunerConfig``).
-      allow_zero_f1: export even when the validation F1 is 0 at every check although the
-        validation rollouts hold slips (``check_found_any``; refused by default).
+      job: the tune's settings as one value (``TuneJob.make``); given, the
+        settings above are left out.
 
     Several processes (``sharding.initialize``): every process loads the whole
     dataset and runs the same tuning on the job's mesh (``sharding.job_mesh``:
@@ -142,82 +135,167 @@ def tune_dataset(
       ``unchanged`` is True (and ``outcome`` says so, as the config's
       ``provenance.tuner`` does) when no validation check beat the starting
       parameters, so the exported config holds them.
+
+    Raises:
+      TypeError: ``job`` given together with settings one by one.
     """
-    det = registry.get(detector, "tune", "detector")
-    if operating_point not in operating.OPERATING_POINTS:
-        raise InputError(
-            "tune",
-            "operating_point",
-            f"must be one of {operating.OPERATING_POINTS}, got {operating_point!r}",
-        )
-    if operating_point == "events":
-        operating.grid_fields(det)  # refuses a detector without one before any work
-    stage = on_stage or (lambda _s: None)
+    settings = dict(
+        detector=detector, config=config, contact_source=contact_source,
+        contact_f_min=contact_f_min, val_fraction=val_fraction, split_seed=split_seed, init=init,
+        grid=grid, gait=gait, operating_point=operating_point, tune_contact=tune_contact,
+        contact_config=contact_config, allow_zero_f1=allow_zero_f1,
+    )  # fmt: skip
+    job = _job_of(job, settings)
+    det, stage = job.detector, on_stage or (lambda _s: None)
     mesh = sharding.job_mesh(devices)
-    config = config or tuner.TunerConfig()
     files.writable_file(out_path, "out_path")
     t_start = time.perf_counter()
     stage("loading data")
-    inputs = list(core.all_inputs(det))
-    if report_dir is not None:  # the reference methods the dataset has inputs for
-        available = _available(data_dir)
-        inputs += [k for k in report.reference_inputs() if k not in inputs and k in available]
-    if tune_contact and contact_source != "estimated":
-        raise InputError("tune", "tune_contact", "needs the contact estimated from the torques "
-                         f"(contact source 'estimated', got {contact_source!r})")  # fmt: skip
-    raw = _CONTACT_RAW if tune_contact else ()
-    loaded = _load(data_dir, inputs, contact_source, contact_f_min, raw)
-    loaded = dataset.select_gait(loaded, gait, _name(data_dir))
-    contact_f_min, robot = loaded.contact_f_min, loaded.robot
-    if contact_source in ("estimated", "fused"):
-        check_contact(loaded, _name(data_dir))
-    n = dataset.n_rollouts(loaded.batch)
-    tr, va = dataset.split_rollouts(n, val_fraction, split_seed)
-    contact_record = None
-    if tune_contact:
-        stage("tuning the contact estimate")
-        t_contact = time.perf_counter()
-        loaded, contact_record = _tune_contact(loaded, tr, va, contact_config, inputs)
-        contact_f_min = loaded.contact_f_min
-        t_start += time.perf_counter() - t_contact  # "load" stays the load; "contact" apart
-    train, val = take(loaded.batch, tr), take(loaded.batch, va)
-    init = core.make_params(det) if init is None else init
-    t_loaded = time.perf_counter()
-    stage("tuning")
-    result = tuner.tune(det, train, val, init, config, on_step=on_step, devices=mesh)
-    t_tuned = time.perf_counter()
-    if not allow_zero_f1:
-        check_found_any(result, val, _name(data_dir))
-    params = tuner.calibrate_float64(det, result.params, train)
-    t_calibrated = time.perf_counter()
-    chosen = None
-    if operating_point == "events":
-        stage("operating point")
-        chosen = operating.choose(det, params, val, loaded.factors["gait"][va])
-        params = chosen.params
-    t_chosen = time.perf_counter()
+    ready = _tune_data(job, data_dir, _inputs(det, data_dir, report_dir), stage)
+    t_start += ready.contact_s  # "load" stays the load; "contact" apart
+    loaded = ready.loaded
+    train, val = take(loaded.batch, ready.tr), take(loaded.batch, ready.va)
+    init = core.make_params(det) if job.init is None else job.init
+    result, params, chosen, clock = _tune(job, ready, train, val, init, mesh, on_step, stage,
+                                          _name(data_dir))  # fmt: skip
     outcome = result.outcome()
     if chosen is not None:  # "unchanged" is the gradient stage's; say what came after it
         fields = ", ".join(chosen.record["chosen_values"])
         outcome += f"; then {fields} set by the event-level operating point"
-    manifest = loaded.manifest
-    provenance = _sanitize(
+    provenance = _provenance(job, data_dir, ready, init, result, outcome, chosen, mesh)
+    cfg = tuner.to_config(det, params, loaded.contact_f_min, provenance, loaded.robot)
+    val_metrics = evaluate.evaluate_config(cfg, val)  # float64, as the runtime runs it
+    provenance["validation_metrics"] = _sanitize(
+        {k: v for k, v in val_metrics.items() if k != "per_leg"}
+    )
+    provenance["timing_s"] = _timing_s(t_start, clock, ready.contact_record, chosen)
+    cfg = tuner.to_config(det, params, loaded.contact_f_min, provenance, loaded.robot)
+    if sharding.is_lead():
+        runtime.save_config(cfg, out_path)
+    summary = _summary(job, data_dir, ready, cfg, result, outcome, chosen, provenance, train)
+    if report_dir is not None:
+        stage("report: baselines and grid search")
+        grid = dict(det.grid) if job.grid == "default" else job.grid
+        comparison = report.compare(result, cfg, train, val, grid, mesh)
+        summary["comparison"] = comparison
+        summary = _sanitize(summary)
+        if sharding.is_lead():
+            report.write_report(report_dir, summary, report.figures(result, comparison))
+    return _sanitize(summary)
+
+
+def _job_of(job: TuneJob | None, settings: dict) -> TuneJob:
+    """``job``, or the ``TuneJob`` of ``tune_dataset``'s settings given one by one.
+
+    Raises:
+      TypeError: ``job`` and a setting that is not ``tune_dataset``'s default, both.
+    """
+    if job is None:
+        return TuneJob.make(**settings)
+    defaults = inspect.signature(tune_dataset).parameters
+    given = [k for k, v in settings.items() if v is not defaults[k].default]
+    if given:
+        raise TypeError(f"tune_dataset: the settings are in job; leave out {', '.join(given)}")
+    return job
+
+
+def _inputs(det: core.Detector, data_dir, report_dir) -> list[str]:
+    """The detector's inputs, and with a report those of the reference methods the data have."""
+    inputs = list(core.all_inputs(det))
+    if report_dir is not None:  # the reference methods the dataset has inputs for
+        available = _available(data_dir)
+        inputs += [k for k in report.reference_inputs() if k not in inputs and k in available]
+    return inputs
+
+
+class _TuneData(NamedTuple):
+    """A tune's data, loaded and split (``_tune_data``)."""
+
+    loaded: dataset.Loaded  # valid rollouts (of the gait), contact re-estimated if tuned
+    n: int  # number of valid rollouts
+    tr: np.ndarray  # training rollouts (indices into loaded)
+    va: np.ndarray  # validation rollouts
+    contact_record: dict | None  # the contact tuning's record (tune.contact), or None
+    contact_s: float  # wall clock of the contact tuning [s] (0.0 without)
+
+
+def _tune_data(job: TuneJob, data_dir, inputs: list[str], stage) -> _TuneData:
+    """Loads, checks and splits a tune's data; tunes the contact estimate first if asked.
+
+    Raises:
+      InputError: ``tune_contact`` with another contact source than ``"estimated"``,
+        or data the loaders or ``check_contact`` refuse.
+    """
+    contact_source = job.contact_source
+    if job.tune_contact and contact_source != "estimated":
+        raise InputError("tune", "tune_contact", "needs the contact estimated from the torques "
+                         f"(contact source 'estimated', got {contact_source!r})")  # fmt: skip
+    raw = _CONTACT_RAW if job.tune_contact else ()
+    loaded = _load(data_dir, inputs, contact_source, job.contact_f_min, raw)
+    loaded = dataset.select_gait(loaded, job.gait, _name(data_dir))
+    if contact_source in ("estimated", "fused"):
+        check_contact(loaded, _name(data_dir))
+    n = dataset.n_rollouts(loaded.batch)
+    tr, va = dataset.split_rollouts(n, job.val_fraction, job.split_seed)
+    contact_record, contact_s = None, 0.0
+    if job.tune_contact:
+        stage("tuning the contact estimate")
+        t_contact = time.perf_counter()
+        loaded, contact_record = _tune_contact(loaded, tr, va, job.contact_config, inputs)
+        contact_s = time.perf_counter() - t_contact
+    return _TuneData(loaded, n, tr, va, contact_record, contact_s)
+
+
+def _tune(job: TuneJob, ready: _TuneData, train, val, init, mesh, on_step, stage, name: str):
+    """Gradient tuning, the float64 calibration and the operating point of a tune.
+
+    Returns:
+      (``tuner.TuneResult``, the parameters to export, the ``operating.OperatingPoint``
+      or None, the clock (``time.perf_counter``) as each stage ended: ``loaded``
+      (before tuning), ``tuned``, ``calibrated``, ``chosen``).
+
+    Raises:
+      InputError: validation F1 0 at every check (``check_found_any``), unless
+        ``allow_zero_f1``.
+    """
+    det = job.detector
+    clock = {"loaded": time.perf_counter()}
+    stage("tuning")
+    result = tuner.tune(det, train, val, init, job.config, on_step=on_step, devices=mesh)
+    clock["tuned"] = time.perf_counter()
+    if not job.allow_zero_f1:
+        check_found_any(result, val, name)
+    params = tuner.calibrate_float64(det, result.params, train)
+    clock["calibrated"] = time.perf_counter()
+    chosen = None
+    if job.operating_point == "events":
+        stage("operating point")
+        chosen = operating.choose(det, params, val, ready.loaded.factors["gait"][ready.va])
+        params = chosen.params
+    clock["chosen"] = time.perf_counter()
+    return result, params, chosen, clock
+
+
+def _provenance(job: TuneJob, data_dir, ready: _TuneData, init, result, outcome, chosen, mesh):
+    """The config's provenance of a tune (before its validation metrics and timing)."""
+    det, config, loaded = job.detector, job.config, ready.loaded
+    return _sanitize(
         {
             "tool": "jaxslip tune",
             "detector": det.name,
             "data": {
-                **_data_record(data_dir, manifest),
-                "robot": robot.ref,
-                "valid_rollouts": int(n),
+                **_data_record(data_dir, loaded.manifest),
+                "robot": loaded.robot.ref,
+                "valid_rollouts": int(ready.n),
                 "invalid_rollouts": loaded.n_invalid,
-                "contact_source": contact_source,
-                "gait": gait,
+                "contact_source": job.contact_source,
+                "gait": job.gait,
             },
             "split": {
-                "seed": split_seed,
-                "val_fraction": val_fraction,
-                "train_rollouts": loaded.rollout_index[tr].tolist(),
-                "val_rollouts": loaded.rollout_index[va].tolist(),
+                "seed": job.split_seed,
+                "val_fraction": job.val_fraction,
+                "train_rollouts": loaded.rollout_index[ready.tr].tolist(),
+                "val_rollouts": loaded.rollout_index[ready.va].tolist(),
             },
             "tuner": {
                 "seed": config.seed,
@@ -242,32 +320,20 @@ def tune_dataset(
             },
             "validation_metrics": result.val_metrics,
             "operating_point": {"criterion": "tuned"} if chosen is None else chosen.record,
-            "contact": _contact_provenance(contact_f_min, contact_record),
+            "contact": _contact_provenance(loaded.contact_f_min, ready.contact_record),
             "versions": data.versions(),
             "device": data.device_info(mesh),
         }
     )
-    cfg = tuner.to_config(det, params, contact_f_min, provenance, robot)
-    val_metrics = evaluate.evaluate_config(cfg, val)  # float64, as the runtime runs it
-    provenance["validation_metrics"] = _sanitize(
-        {k: v for k, v in val_metrics.items() if k != "per_leg"}
-    )
-    provenance["timing_s"] = {  # wall clock of this call's stages, compilation included
-        "load": t_loaded - t_start,
-        "tune": t_tuned - t_loaded,
-        "calibrate_and_validate": time.perf_counter() - t_tuned - (t_chosen - t_calibrated),
-    }
-    if contact_record is not None:
-        provenance["timing_s"]["contact"] = contact_record["seconds"]
-    if chosen is not None:
-        provenance["timing_s"]["operating_point"] = t_chosen - t_calibrated
-    cfg = tuner.to_config(det, params, contact_f_min, provenance, robot)
-    if sharding.is_lead():
-        runtime.save_config(cfg, out_path)
-    summary = {
+
+
+def _summary(job: TuneJob, data_dir, ready: _TuneData, cfg, result, outcome, chosen,
+             provenance: dict, train) -> dict:  # fmt: skip
+    """What ``tune_dataset`` returns (before the report's comparison)."""
+    return {
         "data": _name(data_dir),
-        "split": f"{len(tr)} training / {len(va)} validation rollouts (valid), "
-        f"{loaded.n_invalid} invalid dropped; contact input: {contact_source}",
+        "split": f"{len(ready.tr)} training / {len(ready.va)} validation rollouts (valid), "
+        f"{ready.loaded.n_invalid} invalid dropped; contact input: {job.contact_source}",
         "tuned": cfg.to_json() | {"provenance": None},
         "unchanged": result.unchanged,
         "outcome": outcome,
@@ -275,18 +341,25 @@ def tune_dataset(
         "timing_s": provenance["timing_s"],
         "history": result.history,
         "soft_hard_agreement": tuner.soft_hard_agreement(
-            det, result.params, train, config.temperature_end, result.scales
+            job.detector, result.params, train, job.config.temperature_end, result.scales
         ),
     }
-    if report_dir is not None:
-        stage("report: baselines and grid search")
-        grid = dict(det.grid) if grid == "default" else grid
-        comparison = report.compare(result, cfg, train, val, grid, mesh)
-        summary["comparison"] = comparison
-        summary = _sanitize(summary)
-        if sharding.is_lead():
-            report.write_report(report_dir, summary, report.figures(result, comparison))
-    return _sanitize(summary)
+
+
+def _timing_s(t_start: float, clock: dict, contact_record, chosen) -> dict:
+    """Wall clock of a tune's stages, compilation included [s] (``provenance.timing_s``)."""
+    timing = {  # wall clock of this call's stages, compilation included
+        "load": clock["loaded"] - t_start,
+        "tune": clock["tuned"] - clock["loaded"],
+        "calibrate_and_validate": time.perf_counter()
+        - clock["tuned"]
+        - (clock["chosen"] - clock["calibrated"]),
+    }
+    if contact_record is not None:
+        timing["contact"] = contact_record["seconds"]
+    if chosen is not None:
+        timing["operating_point"] = clock["chosen"] - clock["calibrated"]
+    return timing
 
 
 #: Least share of true-stance samples the contact estimate must call contact before a tune

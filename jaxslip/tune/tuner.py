@@ -413,6 +413,41 @@ class TuneResult(NamedTuple):
                 f"{self.steps_run} steps)")  # fmt: skip
 
 
+class _Windows(NamedTuple):
+    """A windowed tune's windows (``TunerConfig.window_s``), in samples."""
+
+    length: int  # samples per window
+    burn: int  # samples of each window's burn-in, left out of the loss
+    n_windows: int  # windows a rollout holds past its first
+
+
+def _windows(config: TunerConfig, train: Batch) -> _Windows | None:
+    """The windows of a windowed tune (None: whole rollouts); rollouts need two or more."""
+    if config.window_s is None:
+        return None
+    dt = sample_interval(np.asarray(train.t))
+    length = int(round(config.window_s / dt))
+    burn = int(round(config.burn_in_s / dt))
+    n_windows = int(train.t.shape[0]) // length - 1
+    if n_windows < 1:
+        raise ValueError(f"window_s {config.window_s} s: rollouts need two windows or more")
+    return _Windows(length, burn, n_windows)
+
+
+def _minibatch(key: jax.Array, windows: _Windows | None, size: int, n_train: int, n_rows: int):
+    """(next key, one step's minibatch index): ``size`` (rollout, window) pairs or rollouts."""
+    if windows is not None:  # any rollout, any window (with replacement)
+        key, k_r, k_w = jax.random.split(key, 3)
+        index = (jax.random.randint(k_r, (size,), 0, n_train),
+                 jax.random.randint(k_w, (size,), 0, windows.n_windows))  # fmt: skip
+    elif size < n_train:
+        key, sub = jax.random.split(key)
+        index = jnp.sort(jax.random.choice(sub, n_train, (size,), replace=False))
+    else:  # the whole set; its inert padding adds nothing to the loss
+        index = jnp.arange(n_rows)
+    return key, index
+
+
 def tune(
     det: core.Detector,
     train: Batch,
@@ -463,50 +498,34 @@ def tune(
                                     "val_recall", "val_event_recall", "train_f1")})  # fmt: skip
     t_val = config.validation_temperature()
 
-    windowed = config.window_s is not None
-    if windowed:
-        dt = sample_interval(np.asarray(train.t))
-        length = int(round(config.window_s / dt))
-        burn = int(round(config.burn_in_s / dt))
-        n_windows = int(train.t.shape[0]) // length - 1
-        if n_windows < 1:
-            raise ValueError(f"window_s {config.window_s} s: rollouts need two windows or more")
+    windows = _windows(config, train)
+    if windows is not None:
         size = config.batch_rollouts or n_train
-        carries = [_window_carries(det, init, train, length)]
+        carries = [_window_carries(det, init, train, windows.length)]
 
     def evaluate(step, params):
-        if windowed:  # warm starts from the current parameters
-            carries[0] = _window_carries(det, params, train, length)
+        if windows is not None:  # warm starts from the current parameters
+            carries[0] = _window_carries(det, params, train, windows.length)
         params = calibrate(det, params, train, mesh)
         m = hard_metrics(det, params, val, mesh)
         val_loss = validation_loss(det, params, val, t_val, scale, config.loss, mesh)
-        history["eval_step"].append(step)
-        history["val_f1"].append(_nan0(m["f1"]))
-        history["val_loss"].append(val_loss)
-        history["val_precision"].append(m["precision"])
-        history["val_recall"].append(m["recall"])
-        history["val_event_recall"].append(m["event_recall"])
-        history["train_f1"].append(_nan0(hard_metrics(det, params, train, mesh)["f1"]))
-        return _nan0(m["f1"]), val_loss
+        check = {"eval_step": step, "val_f1": _nan0(m["f1"]), "val_loss": val_loss,
+                 "val_precision": m["precision"], "val_recall": m["recall"],
+                 "val_event_recall": m["event_recall"],
+                 "train_f1": _nan0(hard_metrics(det, params, train, mesh)["f1"])}  # fmt: skip
+        for name, value in check.items():
+            history[name].append(value)
+        return check["val_f1"], val_loss
 
     best = init
     best_f1, best_loss = evaluate(0, init)
     best_step, since_best, steps_run = 0, 0, 0
     for k in range(config.steps):
         temperature = jnp.asarray(temps[k], jnp.result_type(float))
-        if windowed:  # any rollout, any window (with replacement)
-            key, k_r, k_w = jax.random.split(key, 3)
-            index = (jax.random.randint(k_r, (size,), 0, n_train),
-                     jax.random.randint(k_w, (size,), 0, n_windows))  # fmt: skip
-            u, opt_state, value, _ = update(u, opt_state, init, train, index, temperature, scale,
-                                            (carries[0], length, burn))  # fmt: skip
-        else:
-            if size < n_train:
-                key, sub = jax.random.split(key)
-                index = jnp.sort(jax.random.choice(sub, n_train, (size,), replace=False))
-            else:  # the whole set; its inert padding adds nothing to the loss
-                index = jnp.arange(n_rows)
-            u, opt_state, value, _ = update(u, opt_state, init, train, index, temperature, scale)
+        key, index = _minibatch(key, windows, size, n_train, n_rows)
+        window = () if windows is None else ((carries[0], windows.length, windows.burn),)
+        u, opt_state, value, _ = update(u, opt_state, init, train, index, temperature, scale,
+                                        *window)  # fmt: skip
         steps_run = k + 1
         history["step"].append(steps_run)
         history["loss"].append(float(value))
