@@ -79,9 +79,11 @@ class Simulation(NamedTuple):
         return head, parts
 
     @staticmethod
-    def on_device(job: SimJob) -> bool:
-        """Whether ``job`` can be reduced on the device.
+    def on_device(job: SimJob, save_to=None, processes: int = 1) -> bool:
+        """Whether ``job`` can be simulated and reduced on the device, never written.
 
-        Not with sim-to-real factors: they apply on the host (``simjob._log_factors``).
+        Not with sim-to-real factors (they apply on the host: ``simjob._log_factors``),
+        nor when the dataset is also to be written (``save_to``), nor in a job of several
+        processes (each simulates its chunks into a dataset that every one then reads).
         """
-        return not job.randomization
+        return not job.randomization and save_to is None and processes == 1

@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).parents[1]
 
 
@@ -22,11 +24,18 @@ def test_ci_runs_exactly_the_readme_test_command():
     assert ci == [command]
 
 
-def test_cli_scenario_list_matches_library():
-    from jaxslip.cli import _args
-    from jaxslip.model import scenarios
+def test_cli_choices_are_the_library_tables():
+    from jaxslip import cli
+    from jaxslip.model import physics, scenarios
 
-    assert _args.scenario_names() == scenarios.SCENARIOS
+    parser = cli._build_parser()
+    for name in scenarios.SCENARIOS:
+        assert parser.parse_args(["simulate", "--scenario", name, "--out", "x"]).scenario == name
+    for name in physics.BACKENDS:
+        assert parser.parse_args(["simulate", "--scenario", "random", "--out", "x",
+                                  "--physics", name]).physics == name  # fmt: skip
+    with pytest.raises(SystemExit):
+        parser.parse_args(["simulate", "--scenario", "walk-on-water", "--out", "x"])
 
 
 def test_readme_protocol_example_runs(tmp_path, monkeypatch):

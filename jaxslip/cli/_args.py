@@ -5,6 +5,8 @@ needs them, so that ``jaxslip --help`` stays fast.
 """
 
 import argparse
+import collections.abc
+import importlib
 
 from jaxslip.errors import InputError
 
@@ -62,10 +64,38 @@ def param_values(text: str) -> tuple[str, tuple[float, ...]]:
     return name.strip(), float_list(values)
 
 
-def scenario_names() -> tuple[str, ...]:
-    # kept in sync with jaxslip.model.scenarios.SCENARIOS (checked by a test);
-    # importing it here would load JAX for every --help
-    return ("crawl-one", "crawl-multi", "trot-one", "trot-multi", "random")
+class Registered(collections.abc.Sequence):
+    """The names of a library table as argparse ``choices``, read when first needed.
+
+    The table (the scenarios, the physics backends) is the one list of names; reading it
+    imports JAX, so it is read when a parse names a choice or ``--help`` lists them, not
+    when the parser is built (``jaxslip --help`` stays fast).
+
+    Args:
+      module: the module that holds the table, e.g. ``"jaxslip.model.scenarios"``.
+      table: the name of the table in it (a tuple or dict of names).
+    """
+
+    def __init__(self, module: str, table: str):
+        self.module, self.table = module, table
+
+    def names(self) -> tuple[str, ...]:
+        return tuple(getattr(importlib.import_module(self.module), self.table))
+
+    def __getitem__(self, i):
+        return self.names()[i]
+
+    def __len__(self) -> int:
+        return len(self.names())
+
+    def __contains__(self, name) -> bool:
+        return name in self.names()
+
+
+#: ``--scenario`` / ``--simulate``: ``jaxslip.model.scenarios.SCENARIOS``.
+SCENARIOS = Registered("jaxslip.model.scenarios", "SCENARIOS")
+#: ``--physics``: ``jaxslip.model.physics.BACKENDS``.
+PHYSICS = Registered("jaxslip.model.physics", "BACKENDS")
 
 
 def config_help(what: str = "detector config (SPEC §12)") -> str:
@@ -88,14 +118,14 @@ def add_robot(p: argparse.ArgumentParser, what: str = "the robot") -> None:
 
 
 def add_detector(p: argparse.ArgumentParser, default: str | None = "thesis") -> None:
-    # validated by jaxslip.detect.registry (an unknown name exits 2 listing the known
-    # ones); importing the registry here would load JAX for every --help
+    # validated by jaxslip.detect.registry, the one list of names (an unknown name exits 2
+    # listing them); importing the registry here would load JAX for every --help
     p.add_argument(
         "--detector",
         metavar="NAME",
         default=default,
-        help="registered detector: thesis, focchi_one_leg, focchi_multi_leg, ... "
-        f"(default: {default or 'the config’s, else thesis'})",
+        help="a registered detector (jaxslip.detect.registry; an unknown name exits 2 listing "
+        f"them; default: {default or 'the config’s, else thesis'})",
     )
 
 
@@ -135,10 +165,9 @@ def add_record(p: argparse.ArgumentParser) -> None:
 
 
 def add_physics(p: argparse.ArgumentParser, what: str = "") -> None:
-    # kept in sync with jaxslip.model.physics.IMPLEMENTATIONS (checked by a test)
     p.add_argument(
         "--physics",
-        choices=("mjx", "warp"),
+        choices=PHYSICS,
         default="mjx",
         help=f"{what}the physics implementation: mjx (MJX's JAX implementation, default) or "
         "warp (MuJoCo Warp; needs warp-lang: pip install jaxslip[warp]; one device)",
@@ -184,7 +213,7 @@ def add_source(p: argparse.ArgumentParser, rollouts: int) -> None:
     src.add_argument("--data", metavar="DIR", help="dataset (jaxslip simulate)")
     src.add_argument(
         "--simulate",
-        choices=scenario_names(),
+        choices=SCENARIOS,
         metavar="SCENARIO",
         help="simulate this scenario in this process instead of reading --data "
         "(see --rollouts, --seconds, --sim-seed, --sim-batch, --save-data)",

@@ -126,21 +126,20 @@ def simulate_in_process(args: argparse.Namespace, process: tuple[int, int] = (0,
     Several processes: each simulates its chunks into ``--save-data`` (needed:
     shared storage), then every process reads the whole dataset from it.
     """
-    from jaxslip import data, generate
-    from jaxslip.model import scenarios
+    from jaxslip import data, generate, on_device
+    from jaxslip.model import physics, scenarios
 
     check_physics(args, devices=False)
-    # MuJoCo Warp simulates on one device; --devices is then the tuner's alone
-    sim_devices = 1 if args.physics == "warp" else getattr(args, "devices", None)
+    sim_devices = physics.feeding_devices(args.physics, getattr(args, "devices", None))
     if process[1] > 1 and args.save_data is None:
         raise InputError("--save-data", None, f"{process[1]} processes simulate into one dataset "
                          "folder on storage they all see; name it (--save-data DIR)")  # fmt: skip
     seconds = args.seconds or scenarios.DEFAULT_SECONDS[args.simulate]
     job = sim_job(args, args.simulate, seconds, args.sim_seed, args.sim_batch)
-    if args.save_data is None and process[1] == 1 and generate.Simulation.on_device(job):
+    if on_device.Simulation.on_device(job, args.save_data, process[1]):
         # simulated when the stage reads it, each chunk reduced on the device
-        return generate.Simulation(job, StepBar(f"simulate {job.robot.name} {job.scenario}"),
-                                   sim_devices)  # fmt: skip
+        return on_device.Simulation(job, StepBar(f"simulate {job.robot.name} {job.scenario}"),
+                                    sim_devices)  # fmt: skip
     say_chunks(process, job.rollouts, job.batch, "--save-data", args.save_data)
     with progress_bar(f"simulate {job.robot.name} {job.scenario}") as progress:
         wait_s = getattr(args, "wait_s", data.WAIT_S)

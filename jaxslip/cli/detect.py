@@ -65,7 +65,10 @@ def _parser_export(sub) -> None:
         "--cpp",
         required=True,
         metavar="CONFIG",
-        help=config_help("config to export (thesis or estimator)"),
+        help=config_help(
+            "config to export (its detector must have a C++ twin: "
+            "jaxslip.detect.registry.exportable())"
+        ),
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     p.set_defaults(func=_cmd_export)

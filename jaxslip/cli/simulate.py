@@ -4,6 +4,7 @@ import argparse
 import os
 
 from jaxslip.cli._args import (
+    SCENARIOS,
     add_detector,
     add_devices,
     add_physics,
@@ -17,7 +18,6 @@ from jaxslip.cli._args import (
     nonneg_float,
     positive_float,
     positive_int,
-    scenario_names,
 )
 from jaxslip.cli._run import join_job, progress_bar, say_chunks, sim_job
 from jaxslip.errors import InputError
@@ -64,7 +64,7 @@ def _parser_simulate(sub) -> None:
         "slip labels to DIR (manifest.json + chunk_*.npz). Rerun with the same arguments to "
         "resume.",
     )
-    p.add_argument("--scenario", required=True, choices=scenario_names(), help="scenario")
+    p.add_argument("--scenario", required=True, choices=SCENARIOS, help="scenario")
     add_robot(p)
     p.add_argument("--rollouts", type=positive_int, default=8, help="number of rollouts N")
     p.add_argument(

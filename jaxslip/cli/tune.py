@@ -185,25 +185,27 @@ def _cmd_tune(args: argparse.Namespace) -> int:
     """``jaxslip tune``: tunes on a dataset, writes the config (and the report)."""
     from tqdm import tqdm
 
-    from jaxslip import files, generate
+    from jaxslip import files
+    from jaxslip.detect import registry
+    from jaxslip.on_device import Simulation
     from jaxslip.tune import pipeline
+    from jaxslip.tune.job import TuneJob
 
     config = tuner_config(args)
     process = join_job(args)
     check_devices(args)
-    from jaxslip.detect import registry
-
-    det = registry.get(args.detector, "--detector")  # before any simulation
-    if args.operating_point == "events":
-        from jaxslip.tune import operating
-
-        operating.grid_fields(det)  # a detector without operating-point fields: exit 2
+    job = TuneJob.make(  # before any simulation: a bad detector or operating point exits 2
+        registry.get(args.detector, "--detector"), config, args.contact, args.contact_f_min,
+        args.val_fraction, args.split_seed, grid=None if args.no_grid else "default",
+        gait=args.gait, operating_point=args.operating_point, tune_contact=args.tune_contact,
+        allow_zero_f1=args.allow_zero_f1,
+    )  # fmt: skip
     out = files.writable_file(args.out, "--out")
     check_outputs([("--out", out), ("--report", args.report), ("--save-data", args.save_data)],
                    [args.data], robot=args.robot if args.simulate else None)  # fmt: skip
     t0 = time.perf_counter()
     source = data_source(args, process)
-    on_device = isinstance(source, generate.Simulation)  # simulated as the tune reads it
+    on_device = isinstance(source, Simulation)  # simulated as the tune reads it
     sim_s = None if args.simulate is None or on_device else time.perf_counter() - t0
     what = ("tunes on every training rollout (each process loads them all); the minibatches, "
             "calibration and validation are split over")  # fmt: skip
@@ -218,12 +220,8 @@ def _cmd_tune(args: argparse.Namespace) -> int:
             bar.set_postfix(post)
 
         summary = pipeline.tune_dataset(
-            source, out, args.report, config, args.contact, args.contact_f_min,
-            args.val_fraction, args.split_seed, grid=None if args.no_grid else "default",
-            on_step=on_step,
-            on_stage=lambda s: bar.set_description(s), devices=args.devices, gait=args.gait,
-            detector=args.detector, operating_point=args.operating_point,
-            tune_contact=args.tune_contact, allow_zero_f1=args.allow_zero_f1,
+            source, out, args.report, job=job, on_step=on_step,
+            on_stage=lambda s: bar.set_description(s), devices=args.devices,
         )  # fmt: skip
     m = summary["tuned"]
     print(f"{summary['split']}")

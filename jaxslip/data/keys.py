@@ -52,7 +52,7 @@ def with_derived(arrays: dict, keys: list[str] | None, manifest: dict, source: s
 
     Sources read only to derive a series are dropped again. Host (numpy) arrays are
     derived in blocks of ``_DERIVE_ROLLOUTS`` rollouts and come back to the host; JAX
-    arrays stay on their device (``jaxslip.generate.Simulation``).
+    arrays stay on their device (``jaxslip.on_device.Simulation``).
 
     Args:
       arrays: the arrays read (a derived series' sources among them).

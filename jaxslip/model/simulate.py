@@ -481,7 +481,7 @@ def simulate_batch(
       fields: the ``Record`` fields to return (default: all of them).
       to_host: False: the records stay where they were simulated (JAX arrays on the
         devices, the time chunks joined there), for a consumer on the device
-        (``jaxslip.generate.Simulation``); ``valid`` and ``t`` are host arrays either way.
+        (``jaxslip.on_device.Simulation``); ``valid`` and ``t`` are host arrays either way.
       half: fields returned as float16 (``run_chunk``).
 
     Returns:

@@ -459,7 +459,7 @@ def reduce_simulation(
     contact_f_min: "float | contact_model.ContactParams | None" = None,
     extra_keys: tuple[str, ...] = (),
 ) -> Loaded:
-    """``load`` of rollouts simulated on the device (``jaxslip.generate.Simulation``).
+    """``load`` of rollouts simulated on the device (``jaxslip.on_device.Simulation``).
 
     Each chunk is reduced where it was simulated to what ``load`` gives (the inputs
     asked for, the contact estimate, labels, factors; float32 as a dataset holds them):

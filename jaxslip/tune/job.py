@@ -65,7 +65,7 @@ class TuneJob:
     @classmethod
     def make(
         cls,
-        detector: str = "thesis",
+        detector: "str | core.Detector" = "thesis",
         config: tuner.TunerConfig | None = None,
         contact_source: str = "estimated",
         contact_f_min=None,
@@ -81,14 +81,19 @@ class TuneJob:
     ) -> "TuneJob":
         """A checked ``TuneJob``.
 
-        ``detector``: a registered detector's name; ``config``: None is the default
+        ``detector``: a registered detector's name (or the detector itself, as the
+        command line resolves ``--detector``); ``config``: None is the default
         ``TunerConfig()``; the rest as the attributes.
 
         Raises:
           InputError: an unknown detector or operating point, or ``"events"`` for a
             detector without operating-point fields.
         """
-        det = registry.get(detector, "tune", "detector")
+        det = (
+            detector
+            if isinstance(detector, core.Detector)
+            else registry.get(detector, "tune", "detector")
+        )
         if operating_point not in operating.OPERATING_POINTS:
             raise InputError(
                 "tune",

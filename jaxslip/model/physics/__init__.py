@@ -60,6 +60,7 @@ class Backend:
       foot_normal_forces: (robot, one world's data) -> (4,) normal forces [N].
       compiler_options: () -> XLA options for a jitted program that steps it here.
       rollout_devices: (device selection) -> the one a rollout batch runs on.
+      one_device: a batch runs on one device only (it cannot be split over several).
     """
 
     name: str
@@ -73,6 +74,7 @@ class Backend:
     foot_normal_forces: Callable
     compiler_options: Callable[[], dict]
     rollout_devices: Callable
+    one_device: bool
 
 
 #: The backends by ``--physics`` name; the command line's choices.
@@ -91,6 +93,7 @@ BACKENDS: dict[str, Backend] = {
             foot_normal_forces=mjx.foot_normal_forces,
             compiler_options=mjx.compiler_options,
             rollout_devices=mjx.rollout_devices,
+            one_device=False,
         ),
         Backend(
             name="warp",
@@ -105,6 +108,7 @@ BACKENDS: dict[str, Backend] = {
             foot_normal_forces=warp.foot_normal_forces,
             compiler_options=warp.compiler_options,
             rollout_devices=warp.rollout_devices,
+            one_device=True,
         ),
     )
 }
@@ -242,11 +246,21 @@ def rollout_devices(physics: str, devices=None):
     return _backend(physics).rollout_devices(devices)
 
 
+def feeding_devices(physics: str, devices=None):
+    """The devices of a simulation that feeds a job on ``devices`` (``tune --simulate``).
+
+    A backend that splits a batch over devices (MJX) simulates on the job's; one
+    that cannot (Warp) on one, and ``devices`` are then the job's alone.
+    """
+    return 1 if _backend(physics).one_device else devices
+
+
 __all__ = [
     "BACKENDS",
     "DEFAULT",
     "DETERMINISTIC_XLA_FLAG",
     "IMPLEMENTATIONS",
+    "feeding_devices",
     "WARP_CACHE_SUBDIR",
     "WARP_GPU_COMPILER_OPTIONS",
     "WARP_INSTALL",
