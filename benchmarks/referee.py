@@ -5,7 +5,7 @@ loop (``jaxslip.model.csim.closed_loop``: the JAX planner and controller in a
 Python loop, float64 physics; ``--workers`` processes in parallel, each on the
 CPU) and through ``simulate.simulate_batch`` with each ``--physics``
 (``mjx``, and ``warp`` where MuJoCo Warp imports). Per gait and leg, the rule
-of ``jaxslip.model.csim`` (BENCHMARKS.md "Solver settings"): a candidate
+of ``jaxslip.referee`` (BENCHMARKS.md "Solver settings"): a candidate
 passes when its slip fraction (slip-label samples / true-contact samples of
 the valid rollouts) and its SPEC §8 events per valid rollout are within
 ±``--tol`` (10 %) of the referee's, and its walking success (valid fraction)

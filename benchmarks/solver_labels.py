@@ -9,7 +9,7 @@ reference's own statistics (bootstrap relative standard error), i.e. what
 another seed would change. A setting passes when every per-gait, per-leg
 ratio is within ``1 ± --tol`` and its valid fraction within ``--valid-pp``
 percentage points of the reference's. The rule and the bootstrap are
-``jaxslip.model.csim``'s (``label_statistics``, ``referee_verdict``,
+``jaxslip.referee``'s (``label_statistics``, ``referee_verdict``,
 ``paired_bootstrap``), the ones ``benchmarks/referee.py`` applies against C MuJoCo.
 
     python benchmarks/solver_labels.py study.npz --ref 4:8 --out labels.json

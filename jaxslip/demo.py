@@ -148,7 +148,7 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
       on_progress: callback ``on_progress(done, total)`` during simulation and tuning.
     """
     from jaxslip import generate
-    from jaxslip.detect import runtime
+    from jaxslip.detect import config as detect_config
     from jaxslip.tune import pipeline, tuner
 
     s = {**DEFAULTS, **(settings or {})}
@@ -194,7 +194,7 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
 
     det = s["detector"]
     summary = timed(f"tune {det} and export", lambda: tune(det, "tuned.json", "tune_report"))
-    tuned = runtime.load_config(out / "tuned.json")
+    tuned = detect_config.load_config(out / "tuned.json")
     configs = {f"{det} tuned": (tuned, "config")}
     if det != "thesis" and s["compare_thesis"]:
         timed("tune thesis (for comparison)", lambda: tune("thesis", "tuned_thesis.json", None))
@@ -206,7 +206,7 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
         for name, (cfg, mode) in configs.items():
             path = out / f"config_{_slug(name)}.json"
             if cfg is not tuned:
-                runtime.save_config(cfg, path)
+                detect_config.save_config(cfg, path)
             else:
                 path = out / "tuned.json"
             row = pipeline.evaluate_dataset(str(path), str(out / "data_test"), mode)
@@ -241,7 +241,8 @@ def run_demo(out_dir, settings: dict | None = None, on_stage=None, on_progress=N
 
 def _references(tuned, out) -> list:
     """(name, config, --eps-v-mode) of the methods the held-out table compares with."""
-    from jaxslip.detect import core, estimator, focchi, runtime, thesis
+    from jaxslip.detect import config as detect_config
+    from jaxslip.detect import core, estimator, focchi, thesis
 
     f_min, robot = tuned.contact_model, tuned.robot
     prov = {"tool": "jaxslip demo"}
@@ -249,7 +250,7 @@ def _references(tuned, out) -> list:
     refs = [
         (
             "estimator untuned (chi2 gate 7.82)",
-            runtime.make_config(estimator.DETECTOR, untuned, f_min, prov, robot),
+            detect_config.make_config(estimator.DETECTOR, untuned, f_min, prov, robot),
             "config",
         )
     ]
@@ -257,13 +258,15 @@ def _references(tuned, out) -> list:
     if shipped is not None:  # the robot's recommended detector, untouched by this run's data
         refs.append((f"estimator shipped ({shipped[0]})", shipped[1], "config"))
     if (out / "tuned_thesis.json").exists() and tuned.detector != "thesis":
-        refs.append(("thesis tuned", runtime.load_config(out / "tuned_thesis.json"), "config"))
+        refs.append(
+            ("thesis tuned", detect_config.load_config(out / "tuned_thesis.json"), "config")
+        )
     # thesis defaults (crawl, sim), the thesis's offline way: each log's own percentile ε_v
     params = core.make_params(thesis.DETECTOR, **thesis.DEFAULTS["crawl"])
     refs.append(
         (
             "thesis defaults (p 99, per-rollout)",
-            runtime.make_config(thesis.DETECTOR, params, f_min, prov, robot),
+            detect_config.make_config(thesis.DETECTOR, params, f_min, prov, robot),
             "percentile",
         )
     )
@@ -274,7 +277,7 @@ def _references(tuned, out) -> list:
         refs.append(
             (
                 name,
-                runtime.make_config(det, core.make_params(det, **values), f_min, prov, robot),
+                detect_config.make_config(det, core.make_params(det, **values), f_min, prov, robot),
                 "config",
             )
         )
@@ -288,11 +291,11 @@ def _shipped_config(robot):
     robot that borrows a shipped name gets none.
     """
     from jaxslip import configs
-    from jaxslip.detect import runtime
+    from jaxslip.detect import config as detect_config
 
     if robot is None or robot.name not in configs.shipped():
         return None
-    cfg = runtime.load_config(robot.name)
+    cfg = detect_config.load_config(robot.name)
     return (robot.name, cfg) if cfg.robot == robot else None
 
 

@@ -81,6 +81,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
     import numpy as np
 
     from jaxslip import files, logs, schema
+    from jaxslip.detect import config as detect_config
     from jaxslip.detect import plot, runtime
 
     files.writable_file(args.out, "--out")
@@ -88,7 +89,7 @@ def _cmd_detect(args: argparse.Namespace) -> int:
         files.writable_file(args.plot, "--plot")
     check_outputs([("--out", args.out), ("--plot", args.plot)], [args.log], [args.config],
                    args.robot)  # fmt: skip
-    config = runtime.load_config(args.config)
+    config = detect_config.load_config(args.config)
     robot = config.robot
     if robot is None and args.robot is not None:
         from jaxslip import robots
@@ -145,7 +146,8 @@ def _say_filter(source: str, t, result: dict) -> None:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     """``jaxslip export --cpp CONFIG --out DIR``: the C++ header and driver, written atomically."""
-    from jaxslip.detect import export_cpp, runtime
+    from jaxslip.detect import config as detect_config
+    from jaxslip.detect import export_cpp
 
     out = os.path.abspath(args.out)
     if os.path.exists(out) and not os.path.isdir(out):
@@ -154,7 +156,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         raise InputError("--out", None, f"folder {os.path.dirname(out)} does not exist")
     check_outputs([("--out", os.path.join(out, name)) for name in (export_cpp.HEADER,
                    export_cpp.DRIVER)], configs=[args.cpp])  # fmt: skip
-    config = runtime.load_config(args.cpp)
+    config = detect_config.load_config(args.cpp)
     robot = config.robot
     if robot is None:  # a config written before robots were recorded: HyQ's, as then
         from jaxslip import robots

@@ -7,7 +7,7 @@ data, seeds and device, and what it measured on held-out rollouts of another see
 
 A shipped config is addressed by its name wherever a config path is accepted
 (``jaxslip detect --config hyq LOG``, ``jaxslip evaluate --config go1 ...``, ``sweep``,
-``export --cpp``, ``jaxslip.detect.runtime.load_config(NAME)``); an existing file of
+``export --cpp``, ``jaxslip.detect.config.load_config(NAME)``); an existing file of
 that name wins. Light: the standard library only (``--help`` lists the names).
 """
 

@@ -154,7 +154,7 @@ def _robot_model(chain, gravity_mps2: float, f_min_n: float, contact_params=None
         f"    /* joint_skew2 */ {_array(k2)},\n"
         f"    /* gravity_mps2 */ {_double(gravity_mps2)},\n"
         f"    /* contact_f_min_n */ {_double(f_min_n)},\n"
-        f"    /* grf_rcond */ {_double(contact._RCOND)},\n"
+        f"    /* grf_rcond */ {_double(contact.GRF_RCOND)},\n"
         f"    /* grf_sqrt_eps */ {_double(sqrt_eps)},\n"
         f"    /* contact */ {_contact_model(contact_params, robot)}}};"
     )

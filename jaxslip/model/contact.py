@@ -49,9 +49,10 @@ __all__ = [
 #: Gravity direction in B on level ground with the trunk level.
 GRAVITY_DIRECTION_LEVEL = (0.0, 0.0, -1.0)
 
-#: |det J| / ||J||_F^3 below which J counts as singular (see ``estimate_grf``);
-#: about sigma_min(J) < 1 mm/rad for HyQ's legs (0.1 % of random poses within the limits).
-_RCOND = 1e-3
+#: |det J| / ||J||_F^3 below which J counts as singular (see ``estimate_grf``; the C++
+#: export's ``grf_rcond``); about sigma_min(J) < 1 mm/rad for HyQ's legs (0.1 % of random
+#: poses within the limits).
+GRF_RCOND = 1e-3
 
 
 def _prepare(robot: Robot, q, qd, gravity_b):
@@ -112,7 +113,7 @@ def _solve_grf(jac: jax.Array, residual: jax.Array) -> jax.Array:
     eye = jnp.eye(3, dtype=jac.dtype)
     norm2 = jnp.sum(jac * jac)
     det = jnp.dot(jac[0], jnp.cross(jac[1], jac[2]))  # no LAPACK (see kinematics.solve3)
-    regular = jnp.abs(det) > _RCOND * norm2**1.5
+    regular = jnp.abs(det) > GRF_RCOND * norm2**1.5
     # Solve with a harmless matrix where J is near-singular, so that neither the
     # value nor the gradient of the branch not taken is inf/NaN.
     safe = jnp.where(regular, jac, jnp.sqrt(norm2 / 3.0) * eye)

@@ -17,7 +17,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxslip import estimate, rotations
-from jaxslip.detect import core, metrics, runtime
+from jaxslip.detect import config as detect_config
+from jaxslip.detect import core, metrics
 from jaxslip.errors import InputError
 from jaxslip.schema import LEGS
 from jaxslip.tune import loss as loss_mod
@@ -151,7 +152,9 @@ def flag_metrics(flags: np.ndarray, batch: Batch) -> dict:
     return out
 
 
-def evaluate_config(config: runtime.Config, batch: Batch, calibration: str = "config") -> dict:
+def evaluate_config(
+    config: detect_config.Config, batch: Batch, calibration: str = "config"
+) -> dict:
     """SPEC §9 metrics of a config on rollouts (``detector_flags`` + ``flag_metrics``)."""
     return flag_metrics(detector_flags(config.det, config.params, batch, calibration), batch)
 

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxslip import data, files, on_device, sharding
+from jaxslip.detect import config as detect_config
 from jaxslip.detect import core, metrics, registry, runtime
 from jaxslip.errors import InputError
 from jaxslip.tune import contact as contact_tuner
@@ -100,7 +101,7 @@ def tune_dataset(
     Args:
       data_dir: dataset directory, or a ``data.MemoryDataset`` (simulated in
         this process, never written: ``generate.simulate_scenario``).
-      out_path: config file to write (atomically, via ``runtime.save_config``).
+      out_path: config file to write (atomically, via ``detect_config.save_config``).
       report_dir: report directory, or None.
       config: tuner settings (``TuneJob.config``); None: ``TunerConfig()``.
       contact_source: detector contact input (``TuneJob.contact_source``).
@@ -171,7 +172,7 @@ def tune_dataset(
     provenance["timing_s"] = _timing_s(t_start, clock, ready.contact_record, chosen)
     cfg = tuner.to_config(det, params, loaded.contact_f_min, provenance, loaded.robot)
     if sharding.is_lead():
-        runtime.save_config(cfg, out_path)
+        detect_config.save_config(cfg, out_path)
     summary = _summary(job, data_dir, ready, cfg, result, outcome, chosen, provenance, train)
     if report_dir is not None:
         stage("report: baselines and grid search")
@@ -474,7 +475,7 @@ def evaluate_dataset(
       and ``n_rollouts``, ``n_invalid``, ``eps_v_mode``, ``gait``, ``config``,
       ``detector``, ``data``.
     """
-    cfg = runtime.load_config(config_path)
+    cfg = detect_config.load_config(config_path)
     if eps_v_mode not in CALIBRATION_OF_MODE:
         raise InputError("evaluate", "eps_v_mode", f"must be one of {tuple(CALIBRATION_OF_MODE)}")
     base_vel = evaluate.estimates_base_velocity(cfg.det)
@@ -543,7 +544,7 @@ def sweep_dataset(
       Path of ``results.csv``.
     """
     mesh = sharding.job_mesh(devices)
-    cfg = runtime.load_config(config_path) if config_path else None
+    cfg = detect_config.load_config(config_path) if config_path else None
     name = detector or (cfg.detector if cfg else "thesis")
     det = registry.get(name, "sweep", "detector")
     if cfg is not None and cfg.detector != det.name:

@@ -22,7 +22,8 @@ import time
 import numpy as np
 
 from jaxslip import files
-from jaxslip.detect import core, estimator, registry, runtime, thesis
+from jaxslip.detect import config as detect_config
+from jaxslip.detect import core, estimator, registry, thesis
 from jaxslip.tune import evaluate, sweep, tuner
 from jaxslip.tune.dataset import Batch
 
@@ -88,14 +89,14 @@ def grid_search(
 
 
 def _pooled_config(det: core.Detector, params, train: Batch, f_min: float,
-                   robot=None) -> runtime.Config:  # fmt: skip
+                   robot=None) -> detect_config.Config:  # fmt: skip
     """The config of ``params`` with calibrated fields from ``train`` (float64), as exported."""
     return tuner.to_config(det, tuner.calibrate_float64(det, params, train), f_min, {}, robot)
 
 
 def compare(
     result: tuner.TuneResult,
-    config: runtime.Config,
+    config: detect_config.Config,
     train: Batch,
     val: Batch,
     grid: dict | None = None,

@@ -45,7 +45,8 @@ import numpy as np
 import optax
 
 from jaxslip import sharding
-from jaxslip.detect import core, runtime
+from jaxslip.detect import config as detect_config
+from jaxslip.detect import core
 from jaxslip.detect import metrics as metrics_mod
 from jaxslip.tune import dataset
 from jaxslip.tune import loss as loss_mod
@@ -585,10 +586,8 @@ def calibrate_float64(det: core.Detector, params, train: Batch):
         return jax.device_get(out)
 
 
-def to_config(
-    det: core.Detector, params, contact_f_min: float, provenance: dict, robot=None
-) -> runtime.Config:
-    """The tuned parameters as a validated runtime ``Config`` (SPEC §12).
+def to_config(det: core.Detector, params, contact_f_min: float, provenance: dict, robot=None):
+    """The tuned parameters as a validated runtime ``detect.config.Config`` (SPEC §12).
 
     Args:
       det: the detector.
@@ -597,4 +596,4 @@ def to_config(
       provenance: record of data, seeds, settings and metrics.
       robot: the robot of the training data (recorded in the config).
     """
-    return runtime.make_config(det, params, contact_f_min, provenance, robot)
+    return detect_config.make_config(det, params, contact_f_min, provenance, robot)
