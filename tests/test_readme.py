@@ -28,6 +28,8 @@ def test_cli_choices_are_the_library_tables():
     from jaxslip import cli
     from jaxslip.model import physics, scenarios
 
+    assert cli._args.SCENARIOS == tuple(scenarios.SCENARIOS)
+    assert cli._args.PHYSICS == tuple(physics.BACKENDS)
     parser = cli._build_parser()
     for name in scenarios.SCENARIOS:
         assert parser.parse_args(["simulate", "--scenario", name, "--out", "x"]).scenario == name

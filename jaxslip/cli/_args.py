@@ -5,8 +5,6 @@ needs them, so that ``jaxslip --help`` stays fast.
 """
 
 import argparse
-import collections.abc
-import importlib
 
 from jaxslip.errors import InputError
 
@@ -64,38 +62,13 @@ def param_values(text: str) -> tuple[str, tuple[float, ...]]:
     return name.strip(), float_list(values)
 
 
-class Registered(collections.abc.Sequence):
-    """The names of a library table as argparse ``choices``, read when first needed.
-
-    The table (the scenarios, the physics backends) is the one list of names; reading it
-    imports JAX, so it is read when a parse names a choice or ``--help`` lists them, not
-    when the parser is built (``jaxslip --help`` stays fast).
-
-    Args:
-      module: the module that holds the table, e.g. ``"jaxslip.model.scenarios"``.
-      table: the name of the table in it (a tuple or dict of names).
-    """
-
-    def __init__(self, module: str, table: str):
-        self.module, self.table = module, table
-
-    def names(self) -> tuple[str, ...]:
-        return tuple(getattr(importlib.import_module(self.module), self.table))
-
-    def __getitem__(self, i):
-        return self.names()[i]
-
-    def __len__(self) -> int:
-        return len(self.names())
-
-    def __contains__(self, name) -> bool:
-        return name in self.names()
-
-
-#: ``--scenario`` / ``--simulate``: ``jaxslip.model.scenarios.SCENARIOS``.
-SCENARIOS = Registered("jaxslip.model.scenarios", "SCENARIOS")
-#: ``--physics``: ``jaxslip.model.physics.BACKENDS``.
-PHYSICS = Registered("jaxslip.model.physics", "BACKENDS")
+#: ``--scenario`` / ``--simulate``: the names of ``jaxslip.model.scenarios.SCENARIOS``, and
+#: ``--physics``: those of ``jaxslip.model.physics.BACKENDS``. Spelled here because those
+#: tables import JAX and MuJoCo, and argparse reads a flag's choices when the parser is built
+#: (every ``--help``, and a robot's runtime without MuJoCo); ``tests/test_readme.py`` holds
+#: them equal to the tables.
+SCENARIOS = ("crawl-one", "crawl-multi", "trot-one", "trot-multi", "random")
+PHYSICS = ("mjx", "warp")
 
 
 def config_help(what: str = "detector config (SPEC §12)") -> str:
