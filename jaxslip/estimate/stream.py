@@ -7,11 +7,11 @@ checks it against the float64 ``run`` to 1e-12. When the bias is not
 estimated (σ_bias = 0 and a zero bias covariance, as ``init_state`` makes
 it), the bias terms are skipped: they are exact zeros in the definition too.
 
-The step's algebra is a set of small helpers below (one SPEC §11 equation or one 3x3
-product each), written out term by term; the C++ detector
-(``jaxslip/detect/cpp/jaxslip_detector.hpp.in``, namespace ``detail``) has the same
-helpers under the same names, called in the same order, so that the two give the same
-doubles: a change is one edit of a helper here and one there.
+The step stays one function, written out term by term: the same algebra as named helpers
+(one 3x3 product or SPEC §11 equation each, as the C++ template's ``detail`` namespace has
+them, ``jaxslip/detect/cpp/jaxslip_detector.hpp.in``) gave bit-identical doubles but cost
+1.5x per sample in CPython (p50 16.5 -> 24.6 us, σ_bias 0, paired on one CPU, 2026-12-24;
+BENCHMARKS.md "The house"), which put the 1 kHz detector's p99 past its 50 us target.
 
 The recovery of ``jaxslip.estimate._filter`` (issue 30: IMU samples and innovations
 rejected, a diverged state reset from leg odometry) is mirrored with the same bounds
@@ -58,298 +58,6 @@ def _legs(x):
     if len(x) == 12:
         return x[0:3], x[3:6], x[6:9], x[9:12]
     return x
-
-
-# ----------------------------------------------------------------------- 3x3 algebra
-# Each sums left to right as written, as the C++ helper of the same name (without the
-# underscore) does. Vectors are 3-sequences, matrices tuples of 3 rows, a symmetric S
-# the 6-sequence of its upper triangle (S00, S01, S02, S11, S12, S22). Written out term
-# by term, with plain loops over the legs and no comprehension: in CPython a generator
-# or a closure costs more than a helper's arithmetic.
-
-
-def _dot(a, b):
-    """The dot product aᵀ b."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _add_matvec(y, a, x):
-    """The sum y + A x (A x summed first)."""
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
-    x0, x1, x2 = x
-    return (
-        y[0] + (a00 * x0 + a01 * x1 + a02 * x2),
-        y[1] + (a10 * x0 + a11 * x1 + a12 * x2),
-        y[2] + (a20 * x0 + a21 * x1 + a22 * x2),
-    )
-
-
-def _matmul(a, b):
-    """The product A B."""
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
-    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = b
-    return (
-        (a00 * b00 + a01 * b10 + a02 * b20,
-         a00 * b01 + a01 * b11 + a02 * b21,
-         a00 * b02 + a01 * b12 + a02 * b22),
-        (a10 * b00 + a11 * b10 + a12 * b20,
-         a10 * b01 + a11 * b11 + a12 * b21,
-         a10 * b02 + a11 * b12 + a12 * b22),
-        (a20 * b00 + a21 * b10 + a22 * b20,
-         a20 * b01 + a21 * b11 + a22 * b21,
-         a20 * b02 + a21 * b12 + a22 * b22),
-    )  # fmt: skip
-
-
-def _transpose(m):
-    """The transpose Mᵀ."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    return ((m00, m10, m20), (m01, m11, m21), (m02, m12, m22))
-
-
-def _scale(x, m):
-    """The product x M."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    return ((x * m00, x * m01, x * m02), (x * m10, x * m11, x * m12), (x * m20, x * m21, x * m22))
-
-
-def _rows(flat):
-    """The matrix of 9 row-major entries."""
-    m00, m01, m02, m10, m11, m12, m20, m21, m22 = flat
-    return ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22))
-
-
-def _flat(m):
-    """The 9 row-major entries of a matrix."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    return [m00, m01, m02, m10, m11, m12, m20, m21, m22]
-
-
-def _sym_rows(s):
-    """The full matrix of a symmetric S."""
-    s00, s01, s02, s11, s12, s22 = s
-    return ((s00, s01, s02), (s01, s11, s12), (s02, s12, s22))
-
-
-def _sym_add_diag(s, x):
-    """The sum S + x I."""
-    s00, s01, s02, s11, s12, s22 = s
-    return (s00 + x, s01, s02, s11 + x, s12, s22 + x)
-
-
-def _sym_sub(s, t):
-    """The difference S − T."""
-    s00, s01, s02, s11, s12, s22 = s
-    t00, t01, t02, t11, t12, t22 = t
-    return [s00 - t00, s01 - t01, s02 - t02, s11 - t11, s12 - t12, s22 - t22]
-
-
-def _sym_part(x, m):
-    """The symmetric part x (M + Mᵀ) / 2 of a matrix (x M_ii on the diagonal)."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    h = 0.5 * x
-    return [x * m00, h * (m01 + m10), h * (m02 + m20), x * m11, h * (m12 + m21), x * m22]
-
-
-def _sym_adj(s):
-    """adj(S) and det S of a symmetric S: S⁻¹ = adj(S) / det S (closed form, no LAPACK)."""
-    s00, s01, s02, s11, s12, s22 = s
-    a00 = s11 * s22 - s12 * s12
-    a01 = s02 * s12 - s01 * s22
-    a02 = s01 * s12 - s02 * s11
-    a11 = s00 * s22 - s02 * s02
-    a12 = s01 * s02 - s00 * s12
-    a22 = s00 * s11 - s01 * s01
-    return (a00, a01, a02, a11, a12, a22), s00 * a00 + s01 * a01 + s02 * a02
-
-
-def _sym_matmul(s, t):
-    """The product S T of symmetric matrices (a full matrix; ``_matmul`` of their rows)."""
-    s00, s01, s02, s11, s12, s22 = s
-    t00, t01, t02, t11, t12, t22 = t
-    return (
-        (s00 * t00 + s01 * t01 + s02 * t02,
-         s00 * t01 + s01 * t11 + s02 * t12,
-         s00 * t02 + s01 * t12 + s02 * t22),
-        (s01 * t00 + s11 * t01 + s12 * t02,
-         s01 * t01 + s11 * t11 + s12 * t12,
-         s01 * t02 + s11 * t12 + s12 * t22),
-        (s02 * t00 + s12 * t01 + s22 * t02,
-         s02 * t01 + s12 * t11 + s22 * t12,
-         s02 * t02 + s12 * t12 + s22 * t22),
-    )  # fmt: skip
-
-
-def _f_times(e, m):
-    """F M, F = I − [e]× with e = dt ω̃: SPEC §11's F of the velocity block."""
-    e0, e1, e2 = e
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m
-    return (
-        (m00 + e2 * m10 - e1 * m20, m01 + e2 * m11 - e1 * m21, m02 + e2 * m12 - e1 * m22),
-        (-e2 * m00 + m10 + e0 * m20, -e2 * m01 + m11 + e0 * m21, -e2 * m02 + m12 + e0 * m22),
-        (e1 * m00 - e0 * m10 + m20, e1 * m01 - e0 * m11 + m21, e1 * m02 - e0 * m12 + m22),
-    )
-
-
-def _times_f_t(x, e, q):
-    """X Fᵀ + q I of an X = F S, S symmetric (F as in ``_f_times``): F S Fᵀ + q I, symmetric."""
-    e0, e1, e2 = e
-    (x00, x01, x02), (x10, x11, x12), (x20, x21, x22) = x
-    return (
-        x00 + e2 * x01 - e1 * x02 + q,
-        -e2 * x00 + x01 + e0 * x02,
-        e1 * x00 - e0 * x01 + x02,
-        -e2 * x10 + x11 + e0 * x12 + q,
-        e1 * x10 - e0 * x11 + x12,
-        e1 * x20 - e0 * x21 + x22 + q,
-    )
-
-
-# ----------------------------------------------------- SPEC §11's equations, one each
-
-
-def _leg_velocities(w, pos, vel):
-    """z_i = −(ẋ_f,i + ω̃ × x_f,i): the legs' base-velocity measurements (SPEC §11).
-
-    Of the four legs (``pos``, ``vel``: four (x, y, z) rows); a × b is written out as
-    (a_y b_z − a_z b_y, a_z b_x − a_x b_z, a_x b_y − a_y b_x), C++'s ``cross``.
-    """
-    wx, wy, wz = w
-    z = []
-    for (px, py, pz), (qx, qy, qz) in zip(pos, vel, strict=True):
-        z.append((-(qx + (wy * pz - wz * py)), -(qy + (wz * px - wx * pz)),
-                  -(qz + (wx * py - wy * px))))  # fmt: skip
-    return z
-
-
-def _odometry(alpha, z):
-    """The reset's v = Σ α_i z_i / Σ α_i over the plausible stance legs (SPEC §11 recovery).
-
-    None where no stance leg has ||z_i|| ≤ ``MAX_BASE_SPEED_MPS``.
-    """
-    n = ox = oy = oz = 0.0
-    for a, (zx, zy, zz) in zip(alpha, z, strict=True):
-        if a > 0.0 and zx * zx + zy * zy + zz * zz <= _MAX_SPEED2:
-            n += a
-            ox += a * zx
-            oy += a * zy
-            oz += a * zz
-    return (ox / n, oy / n, oz / n) if n > 0.0 else None
-
-
-def _predict_velocity(v, b, f, w, g_hat, dt):
-    """v⁻ = v + dt ((f̃ − b_a − ω̃ × v) + G ĝ), G = ``GRAVITY_MPS2`` (SPEC §11 predict)."""
-    (vx, vy, vz), (bx, by, bz), (fx, fy, fz), (wx, wy, wz), (gx, gy, gz) = v, b, f, w, g_hat
-    g = GRAVITY_MPS2  # ω̃ × v written out as in _leg_velocities
-    return (
-        vx + dt * (((fx - bx) - (wy * vz - wz * vy)) + g * gx),
-        vy + dt * (((fy - by) - (wz * vx - wx * vz)) + g * gy),
-        vz + dt * (((fz - bz) - (wx * vy - wy * vx)) + g * gz),
-    )
-
-
-def _predict_bias_cov(e, dt, pvv, pvb, pbb, q_bias):
-    """The bias terms of P⁻ = F P Fᵀ + Q dt, F = [[I − dt [ω̃]×, −dt I], [0, I]] (SPEC §11).
-
-    P_vv⁻ = ``pvv`` − dt (F P_vb + (F P_vb)ᵀ) + dt² P_bb, ``pvv`` = F P_vv Fᵀ + σ_acc² dt I;
-    P_vb⁻ = F P_vb − dt P_bb; P_bb⁻ = P_bb + q_bias I, q_bias = σ_bias² dt. Returns
-    (P_vv⁻, P_vb⁻ as rows, P_bb⁻).
-    """
-    (y00, y01, y02), (y10, y11, y12), (y20, y21, y22) = _f_times(e, pvb)  # F P_vb
-    p00, p01, p02, p11, p12, p22 = pvv
-    h00, h01, h02, h11, h12, h22 = pbb
-    dt2 = dt * dt
-    pvv = (
-        p00 + (-dt * (y00 + y00) + dt2 * h00),
-        p01 + (-dt * (y01 + y10) + dt2 * h01),
-        p02 + (-dt * (y02 + y20) + dt2 * h02),
-        p11 + (-dt * (y11 + y11) + dt2 * h11),
-        p12 + (-dt * (y12 + y21) + dt2 * h12),
-        p22 + (-dt * (y22 + y22) + dt2 * h22),
-    )
-    pvb = (
-        (y00 - dt * h00, y01 - dt * h01, y02 - dt * h02),
-        (y10 - dt * h01, y11 - dt * h11, y12 - dt * h12),
-        (y20 - dt * h02, y21 - dt * h12, y22 - dt * h22),
-    )
-    return pvv, pvb, _sym_add_diag(pbb, q_bias)
-
-
-def _innovations(z, v_pred, s_adj, inv_det):
-    """y_i = z_i − v⁻ and d_i = y_iᵀ S⁻¹ y_i, S⁻¹ = adj(S) / det S (SPEC §11 innovations).
-
-    Of the four legs; d_i is (yᵀ adj(S) y) · ``inv_det``. Returns (innovations, distances).
-    """
-    vx, vy, vz = v_pred
-    s00, s01, s02, s11, s12, s22 = s_adj
-    innov, dist = [], []
-    for zx, zy, zz in z:
-        ux, uy, uz = zx - vx, zy - vy, zz - vz
-        innov.append((ux, uy, uz))
-        dist.append((ux * (s00 * ux + s01 * uy + s02 * uz)
-                     + uy * (s01 * ux + s11 * uy + s12 * uz)
-                     + uz * (s02 * ux + s12 * uy + s22 * uz)) * inv_det)  # fmt: skip
-    return tuple(innov), tuple(dist)
-
-
-def _rejected(innov, dist):
-    """1 where ||y_i|| > ``MAX_INNOVATION_MPS`` or y_i, d_i aren't finite (SPEC §11 recovery)."""
-    rejected = []
-    for (ux, uy, uz), d in zip(innov, dist, strict=True):
-        rejected.append(0 if ux * ux + uy * uy + uz * uz <= _MAX_INNOV2 and _isfinite(d) else 1)
-    return tuple(rejected)
-
-
-def _gate_weights(alpha, dist, rejected, gate, rho):
-    """w_i = α_i [d_i < γ] + ρ n α_i m_i, n = Π (1 − α_i [d_i < γ]) (SPEC §11 gate, hard).
-
-    ``bloesch/LSE``'s restoration: m is the stance leg of least d_i (never a rejected one),
-    so where no stance leg passes the gate that leg gets ρ α_i.
-    """
-    (a0, a1, a2, a3), (d0, d1, d2, d3), (r0, r1, r2, r3) = alpha, dist, rejected
-    w = [
-        a0 if (d0 < gate and a0 > 0.0 and not r0) else 0.0,
-        a1 if (d1 < gate and a1 > 0.0 and not r1) else 0.0,
-        a2 if (d2 < gate and a2 > 0.0 and not r2) else 0.0,
-        a3 if (d3 < gate and a3 > 0.0 and not r3) else 0.0,
-    ]
-    none = (1.0 - w[0]) * (1.0 - w[1]) * (1.0 - w[2]) * (1.0 - w[3])
-    if none != 0.0 and rho != 0.0:
-        best, d_best = -1, math.inf
-        for i in range(4):
-            if alpha[i] > 0.0 and not rejected[i] and dist[i] < d_best:
-                best, d_best = i, dist[i]
-        if best >= 0:
-            w[best] += rho * none * alpha[best]
-    return tuple(w)
-
-
-def _fused(w, innov, rejected):
-    """The fused s = Σ_i w_i y_i, a rejected y_i as 0: the gated legs as one (SPEC §11 update)."""
-    zero = (0.0, 0.0, 0.0)
-    (w0, w1, w2, w3), (r0, r1, r2, r3), (y0, y1, y2, y3) = w, rejected, innov
-    y0, y1, y2, y3 = (zero if r0 else y0, zero if r1 else y1, zero if r2 else y2,
-                      zero if r3 else y3)  # fmt: skip
-    return (
-        w0 * y0[0] + w1 * y1[0] + w2 * y2[0] + w3 * y3[0],
-        w0 * y0[1] + w1 * y1[1] + w2 * y2[1] + w3 * y3[1],
-        w0 * y0[2] + w1 * y1[2] + w2 * y2[2] + w3 * y3[2],
-    )
-
-
-def _update_gain(w_sum, pvv, r):
-    """A = (W P_vv⁻ + r I)⁻¹ (SPEC §11 update in information form, ``_filter``'s docstring).
-
-    At W = 0 exactly I / r: there the definition's update leaves v⁻, P⁻ as they are.
-    """
-    if w_sum == 0.0:
-        ia = 1.0 / r
-        return (ia, 0.0, 0.0, ia, 0.0, ia)
-    p00, p01, p02, p11, p12, p22 = pvv
-    m = (w_sum * p00 + r, w_sum * p01, w_sum * p02, w_sum * p11 + r, w_sum * p12, w_sum * p22 + r)
-    (j00, j01, j02, j11, j12, j22), det = _sym_adj(m)
-    ia = 1.0 / det
-    return (j00 * ia, j01 * ia, j02 * ia, j11 * ia, j12 * ia, j22 * ia)
 
 
 class StreamingFilter:
@@ -410,10 +118,12 @@ class StreamingFilter:
     @property
     def state(self) -> FilterState:
         """The current state as a FilterState of float64 numpy arrays."""
-        vv = np.array(_sym_rows(self._pvv))
-        bb = np.array(_sym_rows(self._pbb))
+        a00, a01, a02, a11, a12, a22 = self._pvv
+        e00, e01, e02, e11, e12, e22 = self._pbb
+        vv = [[a00, a01, a02], [a01, a11, a12], [a02, a12, a22]]
+        bb = [[e00, e01, e02], [e01, e11, e12], [e02, e12, e22]]
         vb = np.reshape(self._pvb, (3, 3))
-        cov = np.block([[vv, vb], [vb.T, bb]])
+        cov = np.block([[np.array(vv), vb], [vb.T, np.array(bb)]])
         return FilterState(np.array(self._v), np.array(self._b), cov)
 
     def cpp_constants(self) -> dict:
@@ -464,69 +174,270 @@ class StreamingFilter:
           (4-tuple of 0/1), imu_rejected and reset (0/1).
         """
         dt = float(dt)
-        w, f, g_hat, alpha = _seq(gyro_b), _seq(acc_b), _seq(gravity_b), _seq(contact)
+        wx, wy, wz = _seq(gyro_b)
+        fx, fy, fz = _seq(acc_b)
+        gx, gy, gz = _seq(gravity_b)
+        a0, a1, a2, a3 = _seq(contact)
+
         # recovery: an IMU sample out of bounds or not finite is rejected (a NaN compares
         # False), its prediction skipped; z_i then reads ω = 0
         imu_ok = (
-            _dot(w, w) <= _MAX_GYRO2
-            and _dot(f, f) <= _MAX_ACC2
-            and _isfinite(g_hat[0] + g_hat[1] + g_hat[2])
+            wx * wx + wy * wy + wz * wz <= _MAX_GYRO2
+            and fx * fx + fy * fy + fz * fz <= _MAX_ACC2
+            and _isfinite(gx + gy + gz)
         )
         if not imu_ok:
-            w = f = g_hat = (0.0, 0.0, 0.0)
-        z = _leg_velocities(w, _legs(foot_pos_b), _legs(foot_vel_b))
+            wx = wy = wz = fx = fy = fz = gx = gy = gz = 0.0
+        pos, vel = _legs(foot_pos_b), _legs(foot_vel_b)
         # a diverged state is reset from this sample's leg odometry, if plausible
-        v, b, bias = self._v, self._b, self._bias_active
-        total = sum(self._pvv) + b[0] + b[1] + b[2]
+        vx, vy, vz = self._v
+        bx, by, bz = self._b
+        bias = self._bias_active
+        total = sum(self._pvv) + bx + by + bz
         if bias:  # else P_vb, P_bb are exact zeros
             total += sum(self._pvb) + sum(self._pbb)
         reset = 0
         dtn = dt  # the process noise's dt: time passes, except at a reset
-        if not (_dot(v, v) <= _MAX_SPEED2 and _isfinite(total)) and imu_ok:
-            v_odo = _odometry(alpha, z)
-            if v_odo is not None:
-                reset, v, b, dtn = 1, v_odo, [0.0, 0.0, 0.0], 0.0
-                pvv0, pvb0, pbb0 = self._reset_cov  # init_state's
-                self._b, self._pvv, self._pvb, self._pbb = b, list(pvv0), list(pvb0), list(pbb0)
+        if not (vx * vx + vy * vy + vz * vz <= _MAX_SPEED2 and _isfinite(total)) and imu_ok:
+            n = ox = oy = oz = 0.0
+            for a, (px, py, pz), (qx, qy, qz) in zip((a0, a1, a2, a3), pos, vel, strict=True):
+                # z_i = −(ẋ_f + ω × x_f), as the innovations below
+                zx = -(qx + (wy * pz - wz * py))
+                zy = -(qy + (wz * px - wx * pz))
+                zz = -(qz + (wx * py - wy * px))
+                if a > 0.0 and zx * zx + zy * zy + zz * zz <= _MAX_SPEED2:
+                    n += a
+                    ox += a * zx
+                    oy += a * zy
+                    oz += a * zz
+            if n > 0.0:
+                reset = 1
+                vx, vy, vz = ox / n, oy / n, oz / n
+                bx = by = bz = 0.0
+                self._b = [0.0, 0.0, 0.0]
+                pvv, pvb, pbb = self._reset_cov
+                self._pvv, self._pvb, self._pbb = list(pvv), list(pvb), list(pbb)
+                dtn = 0.0
         dtp = dtn if imu_ok else 0.0  # the prediction's dt: 0 where skipped
 
-        # predict: v⁻ = v + dt (f − b − ω × v + g^b); P⁻ = F P Fᵀ + Q dt, F = I − dt [ω]×
-        v_pred = _predict_velocity(v, b, f, w, g_hat, dtp)
-        e = (dtp * w[0], dtp * w[1], dtp * w[2])
-        pvv = _times_f_t(_f_times(e, _sym_rows(self._pvv)), e, self._q_acc * dtn)  # F P Fᵀ + Q dt
-        if bias:
-            pvv, pvb, pbb = _predict_bias_cov(e, dtp, pvv, _rows(self._pvb), self._pbb,
-                                              self._q_bias * dtn)  # fmt: skip
+        # predict: v⁻ = v + dt (f − b − ω × v + g^b)
+        g = GRAVITY_MPS2
+        vx_ = vx + dtp * (((fx - bx) - (wy * vz - wz * vy)) + g * gx)
+        vy_ = vy + dtp * (((fy - by) - (wz * vx - wx * vz)) + g * gy)
+        vz_ = vz + dtp * (((fz - bz) - (wx * vy - wy * vx)) + g * gz)
 
-        # innovations y_i = z_i − v⁻, d_i = y_iᵀ S⁻¹ y_i, S = P_vv⁻ + r I (r = σ_leg²)
+        # P_vv⁻ = F P_vv Fᵀ (+ bias terms) + σ_acc² dt I, F = I − dt [ω]×
+        e0, e1, e2 = dtp * wx, dtp * wy, dtp * wz
+        a00, a01, a02, a11, a12, a22 = self._pvv
+        x00 = a00 + e2 * a01 - e1 * a02
+        x01 = a01 + e2 * a11 - e1 * a12
+        x02 = a02 + e2 * a12 - e1 * a22
+        x10 = -e2 * a00 + a01 + e0 * a02
+        x11 = -e2 * a01 + a11 + e0 * a12
+        x12 = -e2 * a02 + a12 + e0 * a22
+        x20 = e1 * a00 - e0 * a01 + a02
+        x21 = e1 * a01 - e0 * a11 + a12
+        x22 = e1 * a02 - e0 * a12 + a22
+        q = self._q_acc * dtn
+        p00 = x00 + e2 * x01 - e1 * x02 + q
+        p01 = -e2 * x00 + x01 + e0 * x02
+        p02 = e1 * x00 - e0 * x01 + x02
+        p11 = -e2 * x10 + x11 + e0 * x12 + q
+        p12 = e1 * x10 - e0 * x11 + x12
+        p22 = e1 * x20 - e0 * x21 + x22 + q
+        if bias:
+            c00, c01, c02, c10, c11, c12, c20, c21, c22 = self._pvb
+            h00, h01, h02, h11, h12, h22 = self._pbb
+            # F P_vb
+            y00 = c00 + e2 * c10 - e1 * c20
+            y01 = c01 + e2 * c11 - e1 * c21
+            y02 = c02 + e2 * c12 - e1 * c22
+            y10 = -e2 * c00 + c10 + e0 * c20
+            y11 = -e2 * c01 + c11 + e0 * c21
+            y12 = -e2 * c02 + c12 + e0 * c22
+            y20 = e1 * c00 - e0 * c10 + c20
+            y21 = e1 * c01 - e0 * c11 + c21
+            y22 = e1 * c02 - e0 * c12 + c22
+            dt2 = dtp * dtp
+            p00 += -dtp * (y00 + y00) + dt2 * h00
+            p01 += -dtp * (y01 + y10) + dt2 * h01
+            p02 += -dtp * (y02 + y20) + dt2 * h02
+            p11 += -dtp * (y11 + y11) + dt2 * h11
+            p12 += -dtp * (y12 + y21) + dt2 * h12
+            p22 += -dtp * (y22 + y22) + dt2 * h22
+            c00, c01, c02 = y00 - dtp * h00, y01 - dtp * h01, y02 - dtp * h02
+            c10, c11, c12 = y10 - dtp * h01, y11 - dtp * h11, y12 - dtp * h12
+            c20, c21, c22 = y20 - dtp * h02, y21 - dtp * h12, y22 - dtp * h22
+            qb = self._q_bias * dtn
+            h00 += qb
+            h11 += qb
+            h22 += qb
+
+        # innovations y_i = z_i − v⁻, z_i = −(ẋ_f + ω × x_f); d_i = yᵀ S⁻¹ y
         r = self._r
-        s_adj, s_det = _sym_adj(_sym_add_diag(pvv, r))
-        innov, dist = _innovations(z, v_pred, s_adj, 1.0 / s_det)
+        s00, s11, s22 = p00 + r, p11 + r, p22 + r
+        i00 = s11 * s22 - p12 * p12
+        i01 = p02 * p12 - p01 * s22
+        i02 = p01 * p12 - p02 * s11
+        i11 = s00 * s22 - p02 * p02
+        i12 = p01 * p02 - s00 * p12
+        i22 = s00 * s11 - p01 * p01
+        inv_det = 1.0 / (s00 * i00 + p01 * i01 + p02 * i02)
+        innov = []
+        dist = []
+        for (px, py, pz), (qx, qy, qz) in zip(pos, vel, strict=True):
+            ux = -(qx + (wy * pz - wz * py)) - vx_
+            uy = -(qy + (wz * px - wx * pz)) - vy_
+            uz = -(qz + (wx * py - wy * px)) - vz_
+            innov.append((ux, uy, uz))
+            dist.append(
+                (
+                    ux * (i00 * ux + i01 * uy + i02 * uz)
+                    + uy * (i01 * ux + i11 * uy + i12 * uz)
+                    + uz * (i02 * ux + i12 * uy + i22 * uz)
+                )
+                * inv_det
+            )
+        d0, d1, d2, d3 = dist
+        (u0x, u0y, u0z), (u1x, u1y, u1z), (u2x, u2y, u2z), (u3x, u3y, u3z) = innov
         # recovery: an innovation not finite or absurd (or of a rejected IMU sample) is
         # rejected: weight 0, never restored, (0, 0, 0) in the update's sum
-        rejected = _rejected(innov, dist) if imu_ok else (1, 1, 1, 1)
+        if imu_ok:
+            m = _MAX_INNOV2
+            r0 = 0 if u0x * u0x + u0y * u0y + u0z * u0z <= m and _isfinite(d0) else 1
+            r1 = 0 if u1x * u1x + u1y * u1y + u1z * u1z <= m and _isfinite(d1) else 1
+            r2 = 0 if u2x * u2x + u2y * u2y + u2z * u2z <= m and _isfinite(d2) else 1
+            r3 = 0 if u3x * u3x + u3y * u3y + u3z * u3z <= m and _isfinite(d3) else 1
+        else:
+            r0 = r1 = r2 = r3 = 1
+        rejected = (r0, r1, r2, r3)
 
         # hard gate with LSE's restoration of the most consistent stance leg
-        weight = _gate_weights(alpha, dist, rejected, self._gate, self._rho)
-        w_sum = weight[0] + weight[1] + weight[2] + weight[3]
+        gate = self._gate
+        w0 = a0 if (d0 < gate and a0 > 0.0 and not r0) else 0.0
+        w1 = a1 if (d1 < gate and a1 > 0.0 and not r1) else 0.0
+        w2 = a2 if (d2 < gate and a2 > 0.0 and not r2) else 0.0
+        w3 = a3 if (d3 < gate and a3 > 0.0 and not r3) else 0.0
+        none = (1.0 - w0) * (1.0 - w1) * (1.0 - w2) * (1.0 - w3)
+        if none != 0.0 and self._rho != 0.0:
+            best, d_best = -1, math.inf
+            for i, (a, d) in enumerate(((a0, d0), (a1, d1), (a2, d2), (a3, d3))):
+                if a > 0.0 and not rejected[i] and d < d_best:
+                    best, d_best = i, d
+            if best >= 0:
+                extra = self._rho * none
+                if best == 0:
+                    w0 += extra * a0
+                elif best == 1:
+                    w1 += extra * a1
+                elif best == 2:
+                    w2 += extra * a2
+                else:
+                    w3 += extra * a3
+        w_sum = w0 + w1 + w2 + w3
 
-        # update: A = (W P_vv⁻ + r I)⁻¹, s = Σ w_i y_i; v = v⁻ + P_vv⁻ A s, P_vv = r P_vv⁻ A
-        s = (0.0, 0.0, 0.0) if w_sum == 0.0 else _fused(weight, innov, rejected)
-        a = _update_gain(w_sum, pvv, r)
-        k_v = _sym_matmul(pvv, a)  # P_vv⁻ A
-        self._v = _add_matvec(v_pred, k_v, s)
-        self._pvv = _sym_part(r, k_v)
-        if bias:  # k_b = P_bv A; b += k_b s; P_bb −= W k_b P_vb; P_vb = r A P_vb
-            a = _sym_rows(a)
-            k_b = _matmul(_transpose(pvb), a)
-            self._b = _add_matvec(b, k_b, s)
-            self._pbb = _sym_sub(pbb, _sym_part(w_sum, _matmul(k_b, pvb)))
-            self._pvb = _flat(_scale(r, _matmul(a, pvb)))
+        # update: A = (W P_vv⁻ + r I)⁻¹, v = v⁻ + P_vv⁻ A s, P_vv = r P_vv⁻ A
+        if w_sum == 0.0:
+            # A = I / r exactly: the definition's update leaves v⁻, P⁻ unchanged up to rounding
+            ia = 1.0 / r
+            b00 = b11 = b22 = ia
+            b01 = b02 = b12 = 0.0
+            sx = sy = sz = 0.0
+        else:
+            if r0:
+                u0x = u0y = u0z = 0.0
+            if r1:
+                u1x = u1y = u1z = 0.0
+            if r2:
+                u2x = u2y = u2z = 0.0
+            if r3:
+                u3x = u3y = u3z = 0.0
+            sx = w0 * u0x + w1 * u1x + w2 * u2x + w3 * u3x
+            sy = w0 * u0y + w1 * u1y + w2 * u2y + w3 * u3y
+            sz = w0 * u0z + w1 * u1z + w2 * u2z + w3 * u3z
+            m00, m11, m22 = w_sum * p00 + r, w_sum * p11 + r, w_sum * p22 + r
+            m01, m02, m12 = w_sum * p01, w_sum * p02, w_sum * p12
+            j00 = m11 * m22 - m12 * m12
+            j01 = m02 * m12 - m01 * m22
+            j02 = m01 * m12 - m02 * m11
+            j11 = m00 * m22 - m02 * m02
+            j12 = m01 * m02 - m00 * m12
+            j22 = m00 * m11 - m01 * m01
+            ia = 1.0 / (m00 * j00 + m01 * j01 + m02 * j02)
+            b00, b01, b02 = j00 * ia, j01 * ia, j02 * ia
+            b11, b12, b22 = j11 * ia, j12 * ia, j22 * ia
+        k00 = p00 * b00 + p01 * b01 + p02 * b02
+        k01 = p00 * b01 + p01 * b11 + p02 * b12
+        k02 = p00 * b02 + p01 * b12 + p02 * b22
+        k10 = p01 * b00 + p11 * b01 + p12 * b02
+        k11 = p01 * b01 + p11 * b11 + p12 * b12
+        k12 = p01 * b02 + p11 * b12 + p12 * b22
+        k20 = p02 * b00 + p12 * b01 + p22 * b02
+        k21 = p02 * b01 + p12 * b11 + p22 * b12
+        k22 = p02 * b02 + p12 * b12 + p22 * b22
+        nvx = vx_ + (k00 * sx + k01 * sy + k02 * sz)
+        nvy = vy_ + (k10 * sx + k11 * sy + k12 * sz)
+        nvz = vz_ + (k20 * sx + k21 * sy + k22 * sz)
+        hr = 0.5 * r
+        self._pvv = [
+            r * k00,
+            hr * (k01 + k10),
+            hr * (k02 + k20),
+            r * k11,
+            hr * (k12 + k21),
+            r * k22,
+        ]
+        self._v = [nvx, nvy, nvz]
+        if bias:
+            # k_b = P_bv A (P_bv = P_vbᵀ); b += k_b s; P_vb = r A P_vb; P_bb −= W k_b P_vb
+            l00 = c00 * b00 + c10 * b01 + c20 * b02
+            l01 = c00 * b01 + c10 * b11 + c20 * b12
+            l02 = c00 * b02 + c10 * b12 + c20 * b22
+            l10 = c01 * b00 + c11 * b01 + c21 * b02
+            l11 = c01 * b01 + c11 * b11 + c21 * b12
+            l12 = c01 * b02 + c11 * b12 + c21 * b22
+            l20 = c02 * b00 + c12 * b01 + c22 * b02
+            l21 = c02 * b01 + c12 * b11 + c22 * b12
+            l22 = c02 * b02 + c12 * b12 + c22 * b22
+            self._b = [
+                bx + (l00 * sx + l01 * sy + l02 * sz),
+                by + (l10 * sx + l11 * sy + l12 * sz),
+                bz + (l20 * sx + l21 * sy + l22 * sz),
+            ]
+            n00 = l00 * c00 + l01 * c10 + l02 * c20
+            n01 = l00 * c01 + l01 * c11 + l02 * c21
+            n02 = l00 * c02 + l01 * c12 + l02 * c22
+            n10 = l10 * c00 + l11 * c10 + l12 * c20
+            n11 = l10 * c01 + l11 * c11 + l12 * c21
+            n12 = l10 * c02 + l11 * c12 + l12 * c22
+            n20 = l20 * c00 + l21 * c10 + l22 * c20
+            n21 = l20 * c01 + l21 * c11 + l22 * c21
+            n22 = l20 * c02 + l21 * c12 + l22 * c22
+            hw = 0.5 * w_sum
+            self._pbb = [
+                h00 - w_sum * n00,
+                h01 - hw * (n01 + n10),
+                h02 - hw * (n02 + n20),
+                h11 - w_sum * n11,
+                h12 - hw * (n12 + n21),
+                h22 - w_sum * n22,
+            ]
+            self._pvb = [
+                r * (b00 * c00 + b01 * c10 + b02 * c20),
+                r * (b00 * c01 + b01 * c11 + b02 * c21),
+                r * (b00 * c02 + b01 * c12 + b02 * c22),
+                r * (b01 * c00 + b11 * c10 + b12 * c20),
+                r * (b01 * c01 + b11 * c11 + b12 * c21),
+                r * (b01 * c02 + b11 * c12 + b12 * c22),
+                r * (b02 * c00 + b12 * c10 + b22 * c20),
+                r * (b02 * c01 + b12 * c11 + b22 * c21),
+                r * (b02 * c02 + b12 * c12 + b22 * c22),
+            ]
         return FilterOutput(
-            base_vel_b=self._v,
-            innovation_b=innov,
-            mahalanobis=dist,
-            weight=weight,
+            base_vel_b=(nvx, nvy, nvz),
+            innovation_b=tuple(innov),
+            mahalanobis=tuple(dist),
+            weight=(w0, w1, w2, w3),
             rejected=rejected,
             imu_rejected=0 if imu_ok else 1,
             reset=reset,
